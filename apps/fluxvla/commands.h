@@ -1,0 +1,12 @@
+// Subcommands of the `fluxvla` CLI. Each add_* function attaches one subcommand to the app;
+// the callback runs when it is selected. Errors propagate as fluxvla::Error to main().
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace fluxvla::app {
+
+void add_config_command(CLI::App* app);
+void add_registry_command(CLI::App* app);
+
+}  // namespace fluxvla::app
