@@ -8,7 +8,6 @@
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
-#include <regex>
 #include <sstream>
 
 #include "fluxvla/core/error.h"
@@ -16,23 +15,47 @@
 namespace fluxvla {
 namespace {
 
-bool matches(const std::string& text, const std::regex& re) { return std::regex_match(text, re); }
+bool is_digit(char c) { return c >= '0' && c <= '9'; }
 
-const std::regex& int_regex() {
-  static const std::regex re("[-+]?[0-9]+");
-  return re;
+// [-+]?[0-9]+
+bool is_decimal_int(const std::string& t) {
+  size_t i = (!t.empty() && (t[0] == '-' || t[0] == '+')) ? 1 : 0;
+  if (i == t.size()) return false;
+  for (; i < t.size(); ++i) {
+    if (!is_digit(t[i])) return false;
+  }
+  return true;
 }
-const std::regex& hex_regex() {
-  static const std::regex re("0x[0-9a-fA-F]+");
-  return re;
+
+// 0x[0-9a-fA-F]+ or 0o[0-7]+
+bool is_prefixed_int(const std::string& t, char marker, bool hex) {
+  if (t.size() < 3 || t[0] != '0' || t[1] != marker) return false;
+  for (size_t i = 2; i < t.size(); ++i) {
+    const char c = t[i];
+    const bool ok = hex ? (is_digit(c) || (c >= 'a' && c <= 'f') || (c >= 'A' && c <= 'F')) : (c >= '0' && c <= '7');
+    if (!ok) return false;
+  }
+  return true;
 }
-const std::regex& oct_regex() {
-  static const std::regex re("0o[0-7]+");
-  return re;
-}
-const std::regex& float_regex() {
-  static const std::regex re("[-+]?(\\.[0-9]+|[0-9]+(\\.[0-9]*)?)([eE][-+]?[0-9]+)?");
-  return re;
+
+// [-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?
+bool is_float_text(const std::string& t) {
+  size_t i = (!t.empty() && (t[0] == '-' || t[0] == '+')) ? 1 : 0;
+  size_t int_digits = 0, frac_digits = 0;
+  while (i < t.size() && is_digit(t[i])) ++i, ++int_digits;
+  if (i < t.size() && t[i] == '.') {
+    ++i;
+    while (i < t.size() && is_digit(t[i])) ++i, ++frac_digits;
+  }
+  if (int_digits == 0 && frac_digits == 0) return false;
+  if (i < t.size() && (t[i] == 'e' || t[i] == 'E')) {
+    ++i;
+    if (i < t.size() && (t[i] == '-' || t[i] == '+')) ++i;
+    size_t exp_digits = 0;
+    while (i < t.size() && is_digit(t[i])) ++i, ++exp_digits;
+    if (exp_digits == 0) return false;
+  }
+  return i == t.size();
 }
 
 std::optional<int64_t> parse_int(const std::string& text, int base, size_t skip) {
@@ -268,20 +291,20 @@ ConfigValue resolve_plain_scalar(const std::string& text) {
   }
   if (text == "true" || text == "True" || text == "TRUE") return ConfigValue::boolean(true);
   if (text == "false" || text == "False" || text == "FALSE") return ConfigValue::boolean(false);
-  if (matches(text, int_regex())) {
+  if (is_decimal_int(text)) {
     if (auto v = parse_int(text, 10, 0)) return ConfigValue::integer(*v);
     // Out of int64 range: keep it exact as a string rather than silently rounding.
     return ConfigValue::string(text);
   }
-  if (matches(text, hex_regex())) {
+  if (is_prefixed_int(text, 'x', true)) {
     if (auto v = parse_int(text, 16, 2)) return ConfigValue::integer(*v);
     return ConfigValue::string(text);
   }
-  if (matches(text, oct_regex())) {
+  if (is_prefixed_int(text, 'o', false)) {
     if (auto v = parse_int(text, 8, 2)) return ConfigValue::integer(*v);
     return ConfigValue::string(text);
   }
-  if (matches(text, float_regex())) return ConfigValue::floating(std::strtod(text.c_str(), nullptr));
+  if (is_float_text(text)) return ConfigValue::floating(std::strtod(text.c_str(), nullptr));
   if (text == ".inf" || text == ".Inf" || text == ".INF" || text == "+.inf" || text == "+.Inf" ||
       text == "+.INF") {
     return ConfigValue::floating(std::numeric_limits<double>::infinity());
