@@ -1,0 +1,7 @@
+# Runtime layer tests (no libtorch). Post-processing tests mirror src/fluxvla/runtime/postprocess.
+foreach(name jerk_profile joint_qp joint_mpc jerk_filter jointwise_post_processor post_process_options trajectory postprocess)
+  fluxvla_add_test(runtime_postprocess_${name}_test
+    SOURCES postprocess/${name}_test.cc
+    LIBS fluxvla::runtime
+    LABELS runtime TIMEOUT 120)
+endforeach()
