@@ -1,4 +1,12 @@
-add_executable(fluxvla main.cc commands_config.cc commands_registry.cc modules.cc)
-target_link_libraries(fluxvla PRIVATE fluxvla::core CLI11::CLI11)
+add_executable(fluxvla
+  main.cc
+  commands_config.cc
+  commands_dataset.cc
+  commands_io.cc
+  commands_io_parquet.cc
+  commands_postprocess.cc
+  commands_registry.cc
+  modules.cc)
+target_link_libraries(fluxvla PRIVATE fluxvla::core fluxvla::io fluxvla::data fluxvla::runtime CLI11::CLI11)
 target_include_directories(fluxvla PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 fluxvla_project_target(fluxvla)

@@ -7,6 +7,9 @@
 namespace fluxvla::app {
 
 void add_config_command(CLI::App* app);
+void add_dataset_command(CLI::App* app);
 void add_registry_command(CLI::App* app);
+void add_io_command(CLI::App* app);
+void add_postprocess_command(CLI::App* app);
 
 }  // namespace fluxvla::app

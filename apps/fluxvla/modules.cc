@@ -1,12 +1,13 @@
 #include "modules.h"
 
+#include "fluxvla/runtime/runtime.h"
+
 namespace fluxvla::app {
 
 void register_all_modules(Registry* registry) {
-  // Layers add their register_<module>(registry) call here as they land (sorted by module name).
-  // The foundation ships the registry mechanism and the standard categories only; no component
-  // types exist yet, so `fluxvla registry` lists empty categories.
-  (void)registry;
+  // One call per layer that registers components, sorted by module name. Layers without
+  // registered types yet (io, data: used directly by the CLI) have no entry.
+  register_runtime(*registry);
 }
 
 }  // namespace fluxvla::app

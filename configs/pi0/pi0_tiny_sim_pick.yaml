@@ -31,5 +31,8 @@ inference:
   postprocess:
     type: JointMpc
     mode: tracking
-    joints: [0, 1, 2, 3, 4, 5, 7, 8, 9, 10, 11, 12]   # grippers 6 and 13 pass through
+    joint_indices: [0, 1, 2, 3, 4, 5, 7, 8, 9, 10, 11, 12]   # grippers 6 and 13 pass through
     stitch_steps: 5
+    max_velocity: [3.0]
+    max_acceleration: [15.0]
+    max_jerk: [60.0]

@@ -65,6 +65,9 @@ check registry 0 "PostProcessor" -- "$bin" registry
 check registry-json 0 '"categories"' -- "$bin" registry --format json
 check registry-unknown-category 1 "did you mean 'Transform'?" -- "$bin" registry Transfrom
 check bad-log-level 2 "" -- "$bin" --log-level loud version
+# The configuration reference is generated from the registry and must stay in sync.
+check registry-doc-fresh 0 "" -- bash -c "\"$bin\" registry --format markdown | diff -u \"$src/docs/registry.md\" -"
+
 
 echo "$passes passed, $failures failed"
 [ "$failures" -eq 0 ]

@@ -32,7 +32,8 @@ bool is_prefixed_int(const std::string& t, char marker, bool hex) {
   if (t.size() < 3 || t[0] != '0' || t[1] != marker) return false;
   for (size_t i = 2; i < t.size(); ++i) {
     const char c = t[i];
-    const bool ok = hex ? (is_digit(c) || (c >= 'a' && c <= 'f') || (c >= 'A' && c <= 'F')) : (c >= '0' && c <= '7');
+    const bool ok =
+        hex ? (is_digit(c) || (c >= 'a' && c <= 'f') || (c >= 'A' && c <= 'F')) : (c >= '0' && c <= '7');
     if (!ok) return false;
   }
   return true;
