@@ -41,8 +41,8 @@ void print_type_text(const TypeInfo& t) {
   // Name and type on one line, default and description indented below it, so long types and
   // defaults (enums, lists) stay readable.
   for (const auto& o : t.options) {
-    std::printf("  %-24s %s = %s\n      %s\n", o.name.c_str(), o.type.to_string().c_str(), default_text(o).c_str(),
-                o.doc.c_str());
+    std::printf("  %-24s %s = %s\n      %s\n", o.name.c_str(), o.type.to_string().c_str(),
+                default_text(o).c_str(), o.doc.c_str());
   }
 }
 

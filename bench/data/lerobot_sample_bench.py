@@ -24,26 +24,15 @@ import av
 import numpy as np
 import pyarrow.parquet as pq
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "io"))
+from video_bench import pyav_lerobot  # noqa: E402  (LeRobot's pyav decode path, shared with the video bench)
+
 EPISODES, LENGTH, SIZE, HORIZON = 8, 150, 224, 50
 CAMERAS = ["observation.images.top", "observation.images.wrist"]
 
 
-def pyav_frame(path, t, tolerance_s=1e-4):
-    container = av.open(str(path))
-    stream = container.streams.video[0]
-    stream.codec_context.thread_count = 1
-    container.seek(int(t / stream.time_base), stream=stream, backward=True, any_frame=False)
-    frames, times = [], []
-    for frame in container.decode(stream):
-        ft = float(frame.pts * stream.time_base)
-        frames.append(frame.to_ndarray(format="rgb24"))
-        times.append(ft)
-        if ft >= t:
-            break
-    container.close()
-    i = int(np.argmin(np.abs(np.asarray(times) - t)))
-    assert abs(times[i] - t) < tolerance_s
-    return frames[i]
+def pyav_frame(path, t):
+    return pyav_lerobot(path, [t], threads=1)[0]
 
 
 class PythonBaseline:

@@ -277,11 +277,7 @@ int64_t LeRobotDatasetWriter::import_episode(const fs::path& data_file,
                                              const std::vector<std::string>& episode_tasks,
                                              const DatasetStats& stats) {
   const int64_t ep = static_cast<int64_t>(episodes_.size());
-  const int64_t chunk = ep / options_.chunks_size;
-  const bool v21 = options_.version == FormatVersion::kV21;
-  const std::map<std::string, int64_t> ints =
-      v21 ? std::map<std::string, int64_t>{{"episode_chunk", chunk}, {"episode_index", ep}}
-          : std::map<std::string, int64_t>{{"chunk_index", chunk}, {"file_index", ep % options_.chunks_size}};
+  const std::map<std::string, int64_t> ints = path_fields(ep);
   Episode e;
   e.episode_index = ep;
   e.length = length;
@@ -306,16 +302,30 @@ int64_t LeRobotDatasetWriter::import_episode(const fs::path& data_file,
     copy(it->second, seg.file);
     e.videos[key] = seg;
   }
-  episodes_.push_back(e);
-  episode_stats_.push_back(stats);
+  commit_episode(std::move(e), stats, tasks_);
+  return ep;
+}
+
+std::map<std::string, int64_t> LeRobotDatasetWriter::path_fields(int64_t ep) const {
+  const int64_t chunk = ep / options_.chunks_size;
+  if (options_.version == FormatVersion::kV21) return {{"episode_chunk", chunk}, {"episode_index", ep}};
+  return {{"chunk_index", chunk}, {"file_index", ep % options_.chunks_size}};
+}
+
+void LeRobotDatasetWriter::commit_episode(Episode episode, DatasetStats stats,
+                                          std::vector<std::string> tasks) {
+  std::vector<std::string> old_tasks = std::move(tasks_);
+  tasks_ = std::move(tasks);
+  episodes_.push_back(std::move(episode));
+  episode_stats_.push_back(std::move(stats));
   try {
     write_metadata();
   } catch (...) {
     episodes_.pop_back();
     episode_stats_.pop_back();
+    tasks_ = std::move(old_tasks);
     throw;
   }
-  return ep;
 }
 
 LeRobotDatasetWriter::~LeRobotDatasetWriter() = default;
@@ -364,13 +374,9 @@ int64_t LeRobotDatasetWriter::save_episode() {
   if (frames_ == 0) throw InvalidArgument("save_episode: the episode has no frames");
   const int64_t ep = static_cast<int64_t>(episodes_.size());
   const int64_t n = static_cast<int64_t>(frames_);
-  const int64_t chunk = ep / options_.chunks_size;
-  const int64_t file_index = ep % options_.chunks_size;
   const bool v21 = options_.version == FormatVersion::kV21;
   const int64_t from = episodes_.empty() ? 0 : episodes_.back().to_index;
-  const std::map<std::string, int64_t> ints =
-      v21 ? std::map<std::string, int64_t>{{"episode_chunk", chunk}, {"episode_index", ep}}
-          : std::map<std::string, int64_t>{{"chunk_index", chunk}, {"file_index", file_index}};
+  const std::map<std::string, int64_t> ints = path_fields(ep);
 
   std::vector<std::string> tasks = tasks_;
   std::vector<int64_t> task_index(n);
@@ -506,19 +512,7 @@ int64_t LeRobotDatasetWriter::save_episode() {
     stats[f.key] = cam;
   }
 
-  // Commit: in-memory state, then metadata (info.json last). Roll back memory on failure.
-  episodes_.push_back(e);
-  const std::vector<std::string> old_tasks = tasks_;
-  tasks_ = tasks;
-  episode_stats_.push_back(stats);
-  try {
-    write_metadata();
-  } catch (...) {
-    episodes_.pop_back();
-    episode_stats_.pop_back();
-    tasks_ = old_tasks;
-    throw;
-  }
+  commit_episode(std::move(e), std::move(stats), std::move(tasks));
   clear_episode();
   return ep;
 }

@@ -24,6 +24,7 @@
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -88,6 +89,11 @@ class LeRobotDatasetWriter {
  private:
   LeRobotDatasetWriter() = default;
   void write_metadata();
+  // Template fields of episode `ep`'s file paths (chunk / file or episode indices).
+  std::map<std::string, int64_t> path_fields(int64_t episode) const;
+  // Appends the episode to the in-memory dataset and writes the metadata (info.json last);
+  // on failure restores the in-memory state and rethrows.
+  void commit_episode(Episode episode, DatasetStats stats, std::vector<std::string> tasks);
 
   std::filesystem::path root_;
   LeRobotWriterOptions options_;
