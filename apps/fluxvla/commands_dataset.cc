@@ -97,7 +97,9 @@ ordered_json info_json(const std::string& root) {
 }  // namespace
 
 void add_dataset_command(CLI::App* app) {
-  auto* dataset = app->add_subcommand("dataset", "Inspect LeRobot datasets (format v2.1 and v3.0).");
+  auto* dataset = app->add_subcommand(
+      "dataset",
+      "LeRobot datasets (format v2.1 and v3.0): inspect, validate, read, convert, import from HDF5.");
   dataset->require_subcommand(1);
   struct Args {
     std::string root;
@@ -335,7 +337,7 @@ void add_dataset_command(CLI::App* app) {
   auto* get = dataset->add_subcommand(
       "frames",
       "Read frames: either --index I (a global frame index) or --episode E --frames 0,5,9. Prints each\n"
-      "key's dtype and shape (and values for small arrays); --save-dir writes every array as\n"
+      "key's dtype and shape; --save-dir writes every array as\n"
       "<key>.npy. Video features are decoded at from_timestamp + timestamp within --tolerance-s.");
   get->add_option("root", frame_args->root, "Dataset root")->required()->check(CLI::ExistingDirectory);
   get->add_option("--index", frame_args->index, "Global frame index");
