@@ -7,7 +7,9 @@ Baseline, the way LeRobot's pyav backend works: per sample, data rows from pyarr
 are loaded once and kept (LeRobot memory-maps its HF dataset, so row access is cheap) and, per
 camera, a PyAV container opened, seeked to the keyframe before t and decoded forward to t with
 every decoded frame converted to RGB (lerobot.datasets.video_utils.decode_video_frames_pyav).
-Datasets (v2.1 and v3.0) are recorded by fluxvla's writer. One decoder thread on both sides.
+Datasets (v2.1 and v3.0) are recorded by fluxvla's writer. Ours uses one decoder thread; the
+baseline runs twice: with one decoder thread, and with PyAV's default threading (what LeRobot
+gets, as it does not set a thread count).
 
 usage: bench/data/lerobot_sample_bench.py [--build-dir build] [--samples 300] [--out FILE]
 """
@@ -31,12 +33,13 @@ EPISODES, LENGTH, SIZE, HORIZON = 8, 150, 224, 50
 CAMERAS = ["observation.images.top", "observation.images.wrist"]
 
 
-def pyav_frame(path, t):
-    return pyav_lerobot(path, [t], threads=1)[0]
+def pyav_frame(path, t, threads):
+    return pyav_lerobot(path, [t], threads=threads)[0]
 
 
 class PythonBaseline:
-    def __init__(self, root):
+    def __init__(self, root, threads):
+        self.threads = threads  # None: PyAV's default threading, as LeRobot leaves it
         self.root = pathlib.Path(root)
         self.info = json.loads((self.root / "meta/info.json").read_text())
         self.v3 = self.info["codebase_version"].startswith("v3")
@@ -79,7 +82,7 @@ class PythonBaseline:
         window = [min(row - (start - cols["index"][0]) + h, last) + (start - cols["index"][0]) for h in range(HORIZON)]
         action = cols["action"][window]
         t = float(cols["timestamp"][row])
-        images = [pyav_frame(self.root / videos[c][0], videos[c][1] + t) for c in CAMERAS]
+        images = [pyav_frame(self.root / videos[c][0], videos[c][1] + t, self.threads) for c in CAMERAS]
         return images[0][1000 // (SIZE * 3), (1000 // 3) % SIZE, 1000 % 3] + images[1].ravel()[7] + action.ravel()[3] + state[0]
 
 
@@ -94,7 +97,8 @@ def main():
         sys.exit(f"missing {tool}: build the project first")
     results = {"benchmark": "lerobot_random_access_samples", "episodes": EPISODES, "episode_length": LENGTH,
                "camera_size": SIZE, "cameras": len(CAMERAS), "action_horizon": HORIZON, "samples": args.samples,
-               "pyav_version": av.__version__, "machine": platform.machine(), "threads": 1, "versions": {}}
+               "pyav_version": av.__version__, "machine": platform.machine(),
+               "threads": {"fluxvla": 1, "python_1_thread": 1, "python_default_threads": "PyAV default"}, "versions": {}}
     rng = np.random.default_rng(0)
     queries = rng.integers(0, EPISODES * LENGTH, size=args.samples)
     with tempfile.TemporaryDirectory() as tmp:
@@ -106,18 +110,18 @@ def main():
                            env={"SVT_LOG": "1", "PATH": "/usr/bin:/bin"})
             ours = json.loads(subprocess.run([str(tool), "read", str(root), str(qfile), str(HORIZON)], check=True,
                                              capture_output=True, text=True).stdout)
-            baseline = PythonBaseline(root)
-            start = time.perf_counter()
-            checksum = 0.0
-            for q in queries:
-                checksum += float(baseline.sample(int(q)))
-            theirs = time.perf_counter() - start
-            results["versions"][version] = {
-                "fluxvla_samples_per_s": args.samples / ours["seconds"],
-                "python_samples_per_s": args.samples / theirs,
-                "speed_ratio": theirs / ours["seconds"],
-                "checksums": [ours["checksum"], checksum],
-            }
+            row = {"fluxvla_samples_per_s": args.samples / ours["seconds"], "checksums": [ours["checksum"]]}
+            for label, threads in [("python_1_thread", 1), ("python_default_threads", None)]:
+                baseline = PythonBaseline(root, threads)
+                start = time.perf_counter()
+                checksum = 0.0
+                for q in queries:
+                    checksum += float(baseline.sample(int(q)))
+                theirs = time.perf_counter() - start
+                row[f"{label}_samples_per_s"] = args.samples / theirs
+                row[f"speed_ratio_vs_{label}"] = theirs / ours["seconds"]
+                row["checksums"].append(checksum)
+            results["versions"][version] = row
     text = json.dumps(results, indent=2)
     print(text)
     if args.out:
