@@ -42,9 +42,6 @@ int64_t int_field(const json& obj, const char* key, const std::string& where) {
   return obj.at(key).get<int64_t>();
 }
 
-// Column by name, or a FormatError naming the file and listing the columns.
-ColumnData column(const ParquetReader& reader, const std::string& name) { return reader.read_column(name); }
-
 int64_t int_at(const ColumnData& c, int64_t row) {
   if (c.is_byte_array || row >= c.num_slots)
     throw FormatError(fmt::format("column '{}' is not an integer column", c.name));
@@ -155,11 +152,11 @@ void load_v30(const fs::path& root, const DatasetInfo& info, std::vector<Episode
   {
     const auto reader =
         with_context(tasks_file.string(), [&] { return ParquetReader::open(tasks_file.string()); });
-    const ColumnData index = column(*reader, "task_index");
+    const ColumnData index = reader->read_column("task_index");
     const std::vector<std::string> names = reader->column_names();
     const std::string name_column =
         std::find(names.begin(), names.end(), "task") != names.end() ? "task" : "__index_level_0__";
-    const ColumnData text = column(*reader, name_column);
+    const ColumnData text = reader->read_column(name_column);
     tasks->assign(index.num_rows, "");
     for (int64_t r = 0; r < index.num_rows; ++r) {
       const int64_t t = int_at(index, r);
@@ -176,18 +173,18 @@ void load_v30(const fs::path& root, const DatasetInfo& info, std::vector<Episode
   for (const auto& file : files) {
     with_context(file.string(), [&] {
       const auto reader = ParquetReader::open(file.string());
-      const ColumnData ep = column(*reader, "episode_index");
-      const ColumnData length = column(*reader, "length");
-      const ColumnData from = column(*reader, "dataset_from_index");
-      const ColumnData to = column(*reader, "dataset_to_index");
-      const ColumnData chunk = column(*reader, "data/chunk_index");
-      const ColumnData file_index = column(*reader, "data/file_index");
-      const ColumnData task_lists = column(*reader, "tasks");
+      const ColumnData ep = reader->read_column("episode_index");
+      const ColumnData length = reader->read_column("length");
+      const ColumnData from = reader->read_column("dataset_from_index");
+      const ColumnData to = reader->read_column("dataset_to_index");
+      const ColumnData chunk = reader->read_column("data/chunk_index");
+      const ColumnData file_index = reader->read_column("data/file_index");
+      const ColumnData task_lists = reader->read_column("tasks");
       std::map<std::string, std::array<ColumnData, 4>> cams;
       for (const auto& key : info.video_keys()) {
         const std::string p = "videos/" + key + "/";
-        cams[key] = {column(*reader, p + "chunk_index"), column(*reader, p + "file_index"),
-                     column(*reader, p + "from_timestamp"), column(*reader, p + "to_timestamp")};
+        cams[key] = {reader->read_column(p + "chunk_index"), reader->read_column(p + "file_index"),
+                     reader->read_column(p + "from_timestamp"), reader->read_column(p + "to_timestamp")};
       }
       for (int64_t r = 0; r < ep.num_rows; ++r) {
         Episode e;

@@ -237,6 +237,13 @@ std::vector<std::string> DatasetInfo::video_keys() const {
   return out;
 }
 
+bool is_default_feature(const std::string& key) {
+  for (const char* k : kDefaultFeatureKeys) {
+    if (key == k) return true;
+  }
+  return false;
+}
+
 std::string expand_template(const std::string& pattern, const std::map<std::string, std::string>& strings,
                             const std::map<std::string, int64_t>& ints, const std::string& what) {
   std::string out;

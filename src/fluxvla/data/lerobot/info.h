@@ -75,6 +75,11 @@ struct DatasetInfo {
   std::vector<std::string> video_keys() const;
 };
 
+// The five features LeRobot adds to every dataset (bookkeeping, not observations or actions).
+inline constexpr const char* kDefaultFeatureKeys[] = {"timestamp", "frame_index", "episode_index", "index",
+                                                      "task_index"};
+bool is_default_feature(const std::string& key);
+
 // Expands a Python format-string template as LeRobot writes them: `{name}` and `{name:03d}`.
 // Throws FormatError naming `what` on an unknown or malformed placeholder.
 std::string expand_template(const std::string& pattern, const std::map<std::string, std::string>& strings,

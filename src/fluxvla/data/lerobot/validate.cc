@@ -46,9 +46,7 @@ ValidationReport validate_dataset(const fs::path& root, double tolerance_s) {
   }
   // Statistics drive normalization: every numeric feature but the bookkeeping ones needs them.
   for (const auto& f : info.features) {
-    const bool bookkeeping = f.key == "timestamp" || f.key == "frame_index" || f.key == "episode_index" ||
-                             f.key == "index" || f.key == "task_index";
-    if (f.numeric_dtype() && !bookkeeping && !ds->stats().count(f.key)) {
+    if (f.numeric_dtype() && !is_default_feature(f.key) && !ds->stats().count(f.key)) {
       problem("meta statistics", fmt::format("no statistics for '{}'", f.key));
     }
   }

@@ -20,9 +20,6 @@ using json = nlohmann::ordered_json;
 using io::parquet::ColumnInput;
 using io::parquet::ColumnSpec;
 
-constexpr const char* kDefaultFeatures[] = {"timestamp", "frame_index", "episode_index", "index",
-                                            "task_index"};
-
 void write_text(const fs::path& path, const std::string& text) {
   fs::create_directories(path.parent_path());
   io::AtomicFileWriter out(path);
@@ -191,10 +188,9 @@ std::unique_ptr<LeRobotDatasetWriter> LeRobotDatasetWriter::create(const fs::pat
     info.video_path = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
   }
   for (const FeatureSpec& f : features) {
-    for (const char* d : kDefaultFeatures) {
-      if (f.key == d)
-        throw InvalidArgument(
-            fmt::format("dataset writer: '{}' is a default feature the writer fills in", d));
+    if (is_default_feature(f.key)) {
+      throw InvalidArgument(
+          fmt::format("dataset writer: '{}' is a default feature the writer fills in", f.key));
     }
     if (f.key == "task")
       throw InvalidArgument("dataset writer: 'task' is given per frame, not declared as a feature");
@@ -233,7 +229,7 @@ std::unique_ptr<LeRobotDatasetWriter> LeRobotDatasetWriter::create(const fs::pat
     w->user_features_.push_back(copy);
     info.features.push_back(copy);
   }
-  for (const char* d : kDefaultFeatures) info.features.push_back(default_feature(d));
+  for (const char* d : kDefaultFeatureKeys) info.features.push_back(default_feature(d));
   if (info.video_keys().empty()) info.video_path.reset();
   w->columns_.resize(w->user_features_.size());
   w->string_columns_.resize(w->user_features_.size());
@@ -246,8 +242,7 @@ std::unique_ptr<LeRobotDatasetWriter> LeRobotDatasetWriter::create_for_import(
     const fs::path& root, std::vector<FeatureSpec> features, LeRobotWriterOptions options) {
   std::vector<FeatureSpec> user;
   for (const auto& f : features) {
-    if (std::find(std::begin(kDefaultFeatures), std::end(kDefaultFeatures), f.key) ==
-        std::end(kDefaultFeatures)) {
+    if (!is_default_feature(f.key)) {
       user.push_back(f);
     }
   }
@@ -256,8 +251,7 @@ std::unique_ptr<LeRobotDatasetWriter> LeRobotDatasetWriter::create_for_import(
   w->info_.features = std::move(features);
   w->user_features_.clear();
   for (const auto& f : w->info_.features) {
-    if (std::find(std::begin(kDefaultFeatures), std::end(kDefaultFeatures), f.key) ==
-        std::end(kDefaultFeatures)) {
+    if (!is_default_feature(f.key)) {
       w->user_features_.push_back(f);
     }
   }

@@ -27,11 +27,9 @@ struct Dictionary {
   ByteArrays bytes;
 };
 
-int16_t count_equal(const std::vector<int16_t>& levels, size_t from, int16_t value, size_t* out) {
-  size_t n = 0;
-  for (size_t i = from; i < levels.size(); ++i) n += levels[i] == value;
-  *out = n;
-  return 0;
+size_t count_equal(const std::vector<int16_t>& levels, size_t from, int16_t value) {
+  return static_cast<size_t>(
+      std::count(levels.begin() + static_cast<std::ptrdiff_t>(from), levels.end(), value));
 }
 
 void decode_levels_rle(const uint8_t* data, size_t size, size_t n, int16_t max_level,
@@ -510,7 +508,7 @@ void ParquetReader::read_chunk(int row_group, int leaf_index, RawColumn* raw) co
           const size_t before = raw->def.size();
           p += decode_levels_v1(page_buffer.data() + p, page_buffer.size() - p, n, leaf.max_def,
                                 d.definition_level_encoding, &raw->def, page_context + " definition levels");
-          count_equal(raw->def, before, leaf.max_def, &non_null);
+          non_null = count_equal(raw->def, before, leaf.max_def);
         }
         decode_values(d.encoding, page_buffer.data() + p, page_buffer.size() - p, non_null, leaf, dict,
                       &raw->fixed, &raw->bytes, page_context);
@@ -543,7 +541,7 @@ void ParquetReader::read_chunk(int row_group, int leaf_index, RawColumn* raw) co
           const size_t before = raw->def.size();
           decode_levels_rle(body + d.repetition_levels_byte_length, d.definition_levels_byte_length, n,
                             leaf.max_def, &raw->def, page_context + " definition levels");
-          count_equal(raw->def, before, leaf.max_def, &non_null);
+          non_null = count_equal(raw->def, before, leaf.max_def);
         }
         if (non_null != n - static_cast<size_t>(d.num_nulls)) {
           throw FormatError(fmt::format("{}: header says {} nulls, definition levels say {}", page_context,
