@@ -39,9 +39,9 @@ def lengths():
     return [10 + 3 * e for e in range(EPISODES)]
 
 
-def check_data_file(path, e, start):
+def check_data_file(path, e, start, row_offset=0):
     n = lengths()[e]
-    table = pq.read_table(path)
+    table = pq.read_table(path).slice(row_offset, n)
     assert table.column_names == ["observation.state", "action", "timestamp", "frame_index", "episode_index", "index",
                                   "task_index"]
     assert table.schema.field("observation.state").type == pa.list_(pa.field("element", pa.float32()))
@@ -89,13 +89,16 @@ def test_recorded_dataset_follows_the_spec(tmp_path, write_tool, version):
         if version == "v2.1":
             data = root / f"data/chunk-000/episode_{e:06d}.parquet"
             video = root / f"videos/chunk-000/observation.images.top/episode_{e:06d}.mp4"
-        else:
-            data = root / f"data/chunk-000/file-{e:03d}.parquet"
-            video = root / f"videos/observation.images.top/chunk-000/file-{e:03d}.mp4"
-            assert pq.ParquetFile(data).metadata.num_row_groups == 1  # one row group per episode
-        all_state.append(check_data_file(data, e, start))
-        check_video(video, start, n)
+        else:  # default limits (100 / 200 MB): every episode packed into file-000
+            data = root / "data/chunk-000/file-000.parquet"
+            video = root / "videos/observation.images.top/chunk-000/file-000.mp4"
+            assert pq.ParquetFile(data).metadata.num_row_groups == EPISODES  # one row group per episode
+        all_state.append(check_data_file(data, e, start, 0 if version == "v2.1" else start))
+        if version == "v2.1":
+            check_video(video, start, n)
         start += n
+    if version == "v3.0":
+        check_video(root / "videos/observation.images.top/chunk-000/file-000.mp4", 0, sum(lengths()))
     all_state = np.concatenate(all_state)
     if version == "v2.1":
         assert [json.loads(line) for line in (root / "meta/tasks.jsonl").read_text().splitlines()] == [
@@ -119,8 +122,8 @@ def test_recorded_dataset_follows_the_spec(tmp_path, write_tool, version):
         for e, row in enumerate(eps):
             assert row["tasks"] == ["pick the cube" if e % 2 == 0 else "place the cube"]
             assert row["dataset_to_index"] - row["dataset_from_index"] == row["length"] == lengths()[e]
-            assert row["videos/observation.images.top/from_timestamp"] == 0.0
-            assert row["data/file_index"] == e
+            assert row["videos/observation.images.top/from_timestamp"] == sum(lengths()[:e]) / FPS
+            assert row["data/file_index"] == 0 and row["dataset_from_index"] == sum(lengths()[:e])
         stats = json.loads((root / "meta/stats.json").read_text())["observation.state"]
         x = all_state.astype(np.float64)
         np.testing.assert_allclose(stats["mean"], x.mean(0), rtol=1e-9)
@@ -176,8 +179,10 @@ def test_image_features_are_png_structs(tmp_path, write_tool, run_fluxvla, versi
     assert proc.returncode == 0, proc.stderr
     info = json.loads((root / "meta/info.json").read_text())
     assert info["features"]["observation.images.side"]["dtype"] == "image"
-    data = root / ("data/chunk-000/episode_000001.parquet" if version == "v2.1" else "data/chunk-000/file-001.parquet")
+    data = root / ("data/chunk-000/episode_000001.parquet" if version == "v2.1" else "data/chunk-000/file-000.parquet")
     table = pq.read_table(data)
+    if version == "v3.0":
+        table = table.slice(lengths()[0])  # episode 1 follows episode 0 in the packed file
     assert table.schema.field("observation.images.side").type == pa.struct([("bytes", pa.binary()), ("path", pa.string())])
     hf = json.loads(table.schema.metadata[b"huggingface"])["info"]["features"]
     assert hf["observation.images.side"] == {"_type": "Image"}
@@ -194,3 +199,211 @@ def test_image_features_are_png_structs(tmp_path, write_tool, run_fluxvla, versi
     ours = np.load(out / "observation.images.side.npy")
     np.testing.assert_array_equal(ours[1], expected(start + 6))
     assert json.loads(run_fluxvla("dataset", "validate", root, "--json").stdout)["ok"]
+
+
+# --- v3.0 file packing -------------------------------------------------------------------------
+
+PACK_EPISODES = 5
+PACK_ARGS = ["--data-mb=0.01", "--video-mb=0.008"]  # a few KB: 5 episodes land in 2-3 files
+CAM = "observation.images.top"
+
+
+def record_packed(tool, root, *extra, episodes=PACK_EPISODES, check=True):
+    proc = subprocess.run([str(tool), str(root), "v3.0", str(episodes), *PACK_ARGS, *extra],
+                          capture_output=True, text=True)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def pack_lengths(episodes=PACK_EPISODES):
+    return [10 + 3 * e for e in range(episodes)]
+
+
+def episode_rows(root):
+    return pq.read_table(root / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+
+
+def expected_matrix(g):
+    return np.array([[g + r * 10 + c / 10 for c in range(3)] for r in range(2)], dtype=np.float32)
+
+
+def check_packed_dataset(root, run_fluxvla, episodes):
+    """Layout, episode rows, data rows, packed videos and our reader, for `episodes` committed
+    episodes of the deterministic tool dataset."""
+    lens = pack_lengths(episodes)
+    info = json.loads((root / "meta/info.json").read_text())
+    assert info["total_episodes"] == episodes and info["total_frames"] == sum(lens)
+    rows = episode_rows(root)[:episodes]  # rows beyond total_episodes are uncommitted
+    starts = np.cumsum([0] + lens)
+    by_data, by_video = {}, {}
+    for e, row in enumerate(rows):
+        assert row["episode_index"] == e and row["length"] == lens[e]
+        assert (row["dataset_from_index"], row["dataset_to_index"]) == (starts[e], starts[e + 1])
+        by_data.setdefault((row["data/chunk_index"], row["data/file_index"]), []).append(e)
+        by_video.setdefault((row[f"videos/{CAM}/chunk_index"], row[f"videos/{CAM}/file_index"]), []).append(e)
+    for groups in (by_data, by_video):  # consecutive episodes per file, files in order
+        flat = [e for key in sorted(groups) for e in groups[key]]
+        assert flat == list(range(episodes))
+    for (chunk, file), eps in by_data.items():
+        pf = pq.ParquetFile(root / f"data/chunk-{chunk:03d}/file-{file:03d}.parquet")
+        assert pf.metadata.num_row_groups >= len(eps)  # one row group per episode (+ uncommitted tail)
+        table = pf.read()
+        index = table.column("index").to_numpy()
+        first = starts[eps[0]]
+        for e in eps:
+            lo, hi = starts[e] - first, starts[e + 1] - first
+            np.testing.assert_array_equal(index[lo:hi], np.arange(starts[e], starts[e + 1]))
+            state = np.array(table.column("observation.state").to_pylist()[lo:hi], dtype=np.float32)
+            np.testing.assert_array_equal(state, expected_state(e, lens[e]))
+            assert set(table.column("episode_index").to_pylist()[lo:hi]) == {e}
+    for (chunk, file), eps in by_video.items():
+        path = root / f"videos/{CAM}/chunk-{chunk:03d}/file-{file:03d}.mp4"
+        with av.open(str(path)) as c:
+            frames = [(f.time, f.to_ndarray(format="rgb24")) for f in c.decode(video=0)]
+        offset = 0
+        for e in eps:
+            row = rows[e]
+            # from_timestamp is the exact start of the episode in the file: frames before it / fps.
+            assert row[f"videos/{CAM}/from_timestamp"] == pytest.approx(offset / FPS, abs=1e-12)
+            assert row[f"videos/{CAM}/to_timestamp"] == pytest.approx((offset + lens[e]) / FPS, abs=1e-12)
+            t0 = row[f"videos/{CAM}/from_timestamp"]
+            for i in range(lens[e]):
+                t, img = frames[offset + i]
+                assert abs(t - (t0 + i / FPS)) < 1e-4  # the reader's tolerance_s
+                assert round((img[4:12, 4:12, 1].mean() - 10) / 20) == (starts[e] + i) % 12
+            offset += lens[e]
+        assert len(frames) >= offset  # committed frames (+ an uncommitted tail after a crash)
+    report = json.loads(run_fluxvla("dataset", "validate", root, "--json").stdout)
+    assert report["ok"], report["problems"]
+    assert report["episodes_checked"] == episodes and report["frames_checked"] == sum(lens)
+    return by_data, by_video
+
+
+def test_v30_packs_episodes_up_to_the_size_limits(tmp_path, write_tool, run_fluxvla):
+    root = tmp_path / "ds"
+    record_packed(write_tool, root, "--matrix")
+    info = json.loads((root / "meta/info.json").read_text())
+    assert info["data_files_size_in_mb"] == 0.01 and info["video_files_size_in_mb"] == 0.008
+    by_data, by_video = check_packed_dataset(root, run_fluxvla, PACK_EPISODES)
+    assert 2 <= len(by_data) <= 3 and max(len(v) for v in by_data.values()) >= 2, by_data
+    assert 2 <= len(by_video) <= 4 and max(len(v) for v in by_video.values()) >= 2, by_video
+    for (chunk, file), eps in by_data.items():
+        size = (root / f"data/chunk-{chunk:03d}/file-{file:03d}.parquet").stat().st_size
+        assert len(eps) == 1 or size < 0.01 * 1024 * 1024 * 1.05, (file, size)
+    assert not (root / ".staging").exists()
+    # Every frame through our reader equals what was written.
+    lens = pack_lengths()
+    starts = np.cumsum([0] + lens)
+    for e, n in enumerate(lens):
+        out = tmp_path / f"out{e}"
+        run_fluxvla("dataset", "frames", root, "--episode", e, "--frames", ",".join(map(str, range(n))),
+                    "--save-dir", out)
+        np.testing.assert_array_equal(np.load(out / "observation.state.npy"), expected_state(e, n))
+        np.testing.assert_array_equal(np.load(out / "action.npy"), -expected_state(e, n))
+        matrix = np.load(out / "observation.matrix.npy")
+        assert matrix.shape == (n, 2, 3)
+        np.testing.assert_array_equal(matrix, np.stack([expected_matrix(starts[e] + i) for i in range(n)]))
+        video = np.load(out / f"{CAM}.npy")
+        for i in range(n):
+            assert round((video[i, 4:12, 4:12, 1].mean() - 10) / 20) == (starts[e] + i) % 12
+    # 2-D feature: nested lists for pyarrow, HF datasets' Array2D in the `huggingface` metadata.
+    table = pq.read_table(root / "data/chunk-000/file-000.parquet")
+    assert table.schema.field("observation.matrix").type == pa.list_(pa.field("element", pa.list_(
+        pa.field("element", pa.float32()))))
+    np.testing.assert_array_equal(np.array(table.column("observation.matrix").to_pylist()[0], dtype=np.float32),
+                                  expected_matrix(0))
+    hf = json.loads(table.schema.metadata[b"huggingface"])["info"]["features"]
+    assert hf["observation.matrix"] == {"shape": [2, 3], "dtype": "float32", "_type": "Array2D"}
+    assert info["features"]["observation.matrix"]["shape"] == [2, 3]
+    # Per-episode statistics columns (LeRobot's stats/<feature>/<stat>).
+    pt = pq.read_table(root / "meta/episodes/chunk-000/file-000.parquet")
+    assert pt.schema.field("stats/observation.state/mean").type == pa.list_(pa.field("element", pa.float64()))
+    assert pt.schema.field("stats/observation.state/count").type == pa.list_(pa.field("element", pa.int64()))
+    for e, row in enumerate(pt.to_pylist()):
+        x = expected_state(e, lens[e]).astype(np.float64)
+        np.testing.assert_allclose(row["stats/observation.state/mean"], x.mean(0), rtol=1e-12)
+        np.testing.assert_allclose(row["stats/observation.state/std"], x.std(0), rtol=1e-9)
+        np.testing.assert_allclose(row["stats/observation.state/q50"], np.quantile(x, 0.5, axis=0), rtol=1e-12)
+        assert row["stats/observation.state/count"] == [lens[e]]
+        m = np.stack([expected_matrix(starts[e] + i) for i in range(lens[e])]).astype(np.float64)
+        np.testing.assert_allclose(np.array(row["stats/observation.matrix/mean"]), m.mean(0), rtol=1e-6)
+        assert np.array(row[f"stats/{CAM}/mean"]).shape == (3, 1, 1)
+    stats = json.loads((root / "meta/stats.json").read_text())
+    assert np.array(stats["observation.matrix"]["mean"]).shape == (2, 3)
+
+
+def test_v30_file_indices_roll_over_to_the_next_chunk(tmp_path, write_tool, run_fluxvla):
+    """A limit smaller than any episode gives one file per episode; chunks_size = 2 files per chunk."""
+    root = tmp_path / "ds"
+    proc = subprocess.run([str(write_tool), str(root), "v3.0", "5", "--data-mb=0.0001", "--video-mb=0.0001",
+                           "--chunks-size=2"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    rows = episode_rows(root)
+    assert [(r["data/chunk_index"], r["data/file_index"]) for r in rows] == [(0, 0), (0, 1), (1, 0), (1, 1), (2, 0)]
+    assert [(r[f"videos/{CAM}/chunk_index"], r[f"videos/{CAM}/file_index"]) for r in rows] == [
+        (0, 0), (0, 1), (1, 0), (1, 1), (2, 0)]
+    assert all(r[f"videos/{CAM}/from_timestamp"] == 0.0 for r in rows)
+    assert (root / "data/chunk-002/file-000.parquet").exists()
+    assert json.loads(run_fluxvla("dataset", "validate", root, "--json").stdout)["ok"]
+
+
+CRASH_STEPS = ["data_staged", "data_published", f"video_published:{CAM}", "metadata_written", "committed"]
+
+
+@pytest.mark.parametrize("crash_episode", [2, 3])
+@pytest.mark.parametrize("step", CRASH_STEPS)
+def test_sigkill_during_save_keeps_the_saved_episodes(tmp_path, write_tool, run_fluxvla, step, crash_episode):
+    """The tool SIGKILLs itself at each step of save_episode() (appending to the current files or
+    starting new ones); the dataset validates with every episode saved before (and the crashed one
+    when the kill came after info.json)."""
+    root = tmp_path / "ds"
+    proc = record_packed(write_tool, root, f"--crash-at={step}@{crash_episode}", check=False)
+    assert proc.returncode == -9, proc.stderr
+    committed = crash_episode + 1 if step == "committed" else crash_episode
+    check_packed_dataset(root, run_fluxvla, committed)
+    for f in (root / "data").rglob("*.parquet"):
+        pq.read_table(f)  # every data file stays a complete Parquet file
+
+
+@pytest.mark.parametrize("step", CRASH_STEPS[:-1])
+def test_failed_save_rolls_back_and_the_retry_matches_a_clean_run(tmp_path, write_tool, run_fluxvla, step):
+    clean, retried = tmp_path / "clean", tmp_path / "retried"
+    record_packed(write_tool, clean)
+    proc = record_packed(write_tool, retried, f"--fail-at={step}@3")
+    assert "retrying" in proc.stderr
+    assert not (retried / ".staging").exists()
+    check_packed_dataset(retried, run_fluxvla, PACK_EPISODES)
+    def files(root):
+        return sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file())
+    assert files(clean) == files(retried)
+    for f in files(clean):
+        if f.endswith(".parquet"):
+            assert pq.read_table(clean / f).equals(pq.read_table(retried / f)), f
+    assert episode_rows(clean) == episode_rows(retried)
+
+
+def test_convert_packed_v30_to_v21_is_refused_naming_the_file(tmp_path, write_tool, run_fluxvla):
+    root = tmp_path / "ds"
+    record_packed(write_tool, root)
+    proc = run_fluxvla("dataset", "convert", root, tmp_path / "out", "--to", "v2.1", check=False)
+    assert proc.returncode != 0
+    assert "data/chunk-000/file-000.parquet" in proc.stderr and "not implemented" in proc.stderr
+
+
+def test_convert_unpacked_v30_to_v21_carries_episode_stats(tmp_path, write_tool, run_fluxvla):
+    """One episode per file (tiny limits): the conversion works and takes the per-episode statistics,
+    camera statistics included, from the episode table's stats/ columns."""
+    root = tmp_path / "ds"
+    proc = subprocess.run([str(write_tool), str(root), "v3.0", "3", "--data-mb=0.0001", "--video-mb=0.0001"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "v21"
+    run_fluxvla("dataset", "convert", root, out, "--to", "v2.1")
+    stats = [json.loads(line) for line in (out / "meta/episodes_stats.jsonl").read_text().splitlines()]
+    rows = episode_rows(root)
+    for row, s in zip(rows, stats):
+        np.testing.assert_allclose(s["stats"][CAM]["mean"], row[f"stats/{CAM}/mean"], rtol=1e-12)
+        np.testing.assert_allclose(s["stats"]["observation.state"]["mean"], row["stats/observation.state/mean"])
+        assert "q01" not in s["stats"]["observation.state"]
+    assert json.loads(run_fluxvla("dataset", "validate", out, "--json").stdout)["ok"]

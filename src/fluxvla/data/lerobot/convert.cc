@@ -45,7 +45,8 @@ void convert_dataset(const fs::path& src, const fs::path& dst, FormatVersion to)
   if (info.version == FormatVersion::kV21) {
     for (auto& [e, s] : load_episode_stats(src)) per_episode[e] = std::move(s);
   } else {
-    // v3.0 keeps per-episode statistics in the episode tables; recompute them from the data.
+    // Packed files would have to be split (rows by range; videos re-encoded or cut at key
+    // frames): not implemented, refused with the first shared file named.
     std::set<fs::path> seen;
     for (const Episode& e : index.episodes()) {
       if (e.data_row_offset != 0 || !seen.insert(e.data_file).second) {
@@ -63,9 +64,19 @@ void convert_dataset(const fs::path& src, const fs::path& dst, FormatVersion to)
         }
       }
     }
+    // Per-episode statistics from the episode table's stats/ columns (cameras included) when
+    // present; otherwise recomputed from the data (numeric features only). v2.1 has no quantiles.
+    for (auto& [e, s] : load_episode_stats(src, info)) {
+      for (auto& [key, f] : s) {
+        for (const char* q : {"q01", "q10", "q50", "q90", "q99"}) f.values.erase(q);
+      }
+      if (!s.empty()) per_episode[e] = std::move(s);
+    }
     auto ds = LeRobotDataset::open(src);
-    for (const Episode& e : index.episodes())
-      per_episode[e.episode_index] = numeric_episode_stats(*ds, e, false);
+    for (const Episode& e : index.episodes()) {
+      if (!per_episode.count(e.episode_index))
+        per_episode[e.episode_index] = numeric_episode_stats(*ds, e, false);
+    }
   }
   LeRobotWriterOptions options;
   options.version = to;

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -9,6 +10,7 @@
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/text.h"
+#include "fluxvla/io/parquet/reader.h"
 
 namespace fluxvla::data::lerobot {
 namespace {
@@ -183,6 +185,74 @@ std::vector<std::pair<int64_t, DatasetStats>> load_episode_stats(const fs::path&
     episodes.emplace_back(index, parse_stats_object(j.at("stats"), where));
   }
   return episodes;
+}
+
+}  // namespace fluxvla::data::lerobot
+
+namespace fluxvla::data::lerobot {
+
+std::vector<std::pair<int64_t, DatasetStats>> load_episode_stats(const fs::path& root,
+                                                                 const DatasetInfo& info) {
+  if (info.version == FormatVersion::kV21) return load_episode_stats(root);
+  std::vector<fs::path> files;
+  const fs::path dir = root / "meta" / "episodes";
+  if (fs::is_directory(dir)) {
+    for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+      if (entry.is_regular_file() && entry.path().extension() == ".parquet") files.push_back(entry.path());
+    }
+  }
+  std::sort(files.begin(), files.end());
+  std::map<int64_t, DatasetStats> by_episode;
+  for (const fs::path& file : files) {
+    with_context(file.string(), [&] {
+      const auto reader = io::parquet::ParquetReader::open(file.string());
+      const io::parquet::ColumnData ep = reader->read_column("episode_index");
+      std::vector<int64_t> episodes(ep.num_rows);
+      for (int64_t r = 0; r < ep.num_rows; ++r) {
+        episodes[r] = static_cast<int64_t>(ep.values.value_as_double(r));
+        by_episode[episodes[r]];
+      }
+      const std::vector<std::string> names = reader->column_names();
+      for (size_t leaf = 0; leaf < names.size(); ++leaf) {
+        // "stats/<feature>/<stat>" plus ".list.element" per list level; feature keys contain dots.
+        const std::string& name = names[leaf];
+        if (name.rfind("stats/", 0) != 0) continue;
+        const size_t slash = name.rfind('/');
+        if (slash <= 6) continue;
+        const std::string feature = name.substr(6, slash - 6);
+        const std::string stat = name.substr(slash + 1, name.find('.', slash) - slash - 1);
+        const io::parquet::ColumnData c = reader->read_column(static_cast<int>(leaf));
+        if (c.is_byte_array) throw FormatError(fmt::format("column '{}' is not numeric", name));
+        for (int64_t r = 0; r < c.num_rows; ++r) {
+          // Row r's values: follow the offsets of each list level down to the value slots.
+          int64_t begin = r, end = r + 1;
+          Shape shape;
+          bool null_row = false;
+          for (size_t level = 0; level < c.list_offsets.size(); ++level) {
+            if (level < c.list_validity.size() && c.list_validity[level] && begin < end &&
+                !c.list_validity[level]->span<bool>()[begin]) {
+              null_row = level == 0;
+            }
+            const auto offs = c.list_offsets[level].span<int64_t>();
+            if (begin < end) shape.push_back(offs[begin + 1] - offs[begin]);
+            begin = offs[begin];
+            end = offs[end];
+          }
+          if (null_row || begin == end) continue;
+          FeatureStats& f = by_episode[episodes.at(r)][feature];
+          std::vector<double> values;
+          for (int64_t k = begin; k < end; ++k) values.push_back(c.values.value_as_double(k));
+          if (stat != "count" && f.shape.empty()) f.shape = shape;
+          f.values[stat] = std::move(values);
+        }
+      }
+    });
+  }
+  std::vector<std::pair<int64_t, DatasetStats>> out;
+  for (auto& [index, stats] : by_episode) {
+    if (index >= 0 && index < info.total_episodes) out.emplace_back(index, std::move(stats));
+  }
+  return out;
 }
 
 }  // namespace fluxvla::data::lerobot

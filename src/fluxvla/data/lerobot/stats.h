@@ -35,6 +35,13 @@ DatasetStats load_stats(const std::filesystem::path& root, const DatasetInfo& in
 
 // v2.1 only: the per-episode statistics of meta/episodes_stats.jsonl, in file order.
 std::vector<std::pair<int64_t, DatasetStats>> load_episode_stats(const std::filesystem::path& root);
+// Either version: v2.1 as above; v3.0 from the `stats/<feature>/<stat>` columns of the episode
+// tables (meta/episodes/chunk-*/file-*.parquet; flat or nested lists, the nesting giving the
+// shape; null cells skipped), for the committed episodes only (episode_index < total_episodes).
+// Episodes without any stats column have empty statistics. Throws FormatError naming file and
+// column.
+std::vector<std::pair<int64_t, DatasetStats>> load_episode_stats(const std::filesystem::path& root,
+                                                                 const DatasetInfo& info);
 
 // Aggregates per-episode statistics with the rules above. Features missing from some episodes
 // are aggregated over the episodes that have them; mismatched sizes are a FormatError.

@@ -6,11 +6,15 @@
 #include <cmath>
 #include <cstring>
 #include <nlohmann/json.hpp>
+#include <tuple>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/core/logging.h"
 #include "fluxvla/io/atomic_file_writer.h"
+#include "fluxvla/io/parquet/reader.h"
 #include "fluxvla/io/parquet/writer.h"
 #include "fluxvla/io/png.h"
+#include "fluxvla/io/video_concat.h"
 
 namespace fluxvla::data::lerobot {
 namespace {
@@ -52,21 +56,87 @@ std::vector<int64_t> sample_indices(int64_t n) {
   return out;
 }
 
+// Values laid out in `shape` as nested JSON lists (row-major).
+json nest_values(const std::vector<double>& v, const Shape& shape, size_t depth, size_t* pos) {
+  if (depth == shape.size()) return v[(*pos)++];
+  json out = json::array();
+  for (int64_t i = 0; i < shape[depth]; ++i) out.push_back(nest_values(v, shape, depth + 1, pos));
+  return out;
+}
+
+// Statistics as LeRobot stores them: count as [N]; multi-dimensional statistics (images
+// [3, 1, 1], 2-D features) as nested lists, vectors flat.
 json stats_json(const FeatureStats& f) {
   json out = json::object();
   for (const auto& [name, v] : f.values) {
     if (name == "count") {
       out[name] = json::array({static_cast<int64_t>(v[0])});
-    } else if (f.shape.size() == 3) {  // images: [3, 1, 1] nested lists, as LeRobot writes
-      json c = json::array();
-      for (double x : v) c.push_back(json::array({json::array({x})}));
-      out[name] = c;
+    } else if (f.shape.size() >= 2 && static_cast<int64_t>(v.size()) == shape_numel(f.shape)) {
+      size_t pos = 0;
+      out[name] = nest_values(v, f.shape, 0, &pos);
     } else {
       out[name] = v;
     }
   }
   return out;
 }
+
+// The statistics LeRobot computes, in the order the episode table lists their columns.
+constexpr const char* kStatOrder[] = {"min", "max", "mean", "std", "count",
+                                      "q01", "q10", "q50",  "q90", "q99"};
+
+constexpr double kBytesPerMb = 1024.0 * 1024.0;  // LeRobot's get_file_size_in_mb
+
+// The files one save_episode() replaces or creates, for rollback: before a file is replaced a
+// hard link to its old content (a copy where links are unsupported) is kept in the staging
+// folder. Unless commit() was called, the destructor renames the old content back and removes
+// created files; it always removes its staging files (and the folder, once empty).
+class FileTransaction {
+ public:
+  explicit FileTransaction(fs::path staging_dir) : dir_(std::move(staging_dir)) {}
+  FileTransaction(const FileTransaction&) = delete;
+  FileTransaction& operator=(const FileTransaction&) = delete;
+  ~FileTransaction() {
+    std::error_code ec;
+    if (!committed_) {
+      for (auto it = backups_.rbegin(); it != backups_.rend(); ++it) {
+        fs::rename(it->second, it->first, ec);
+        if (ec)
+          log_warn("dataset writer: cannot restore {} from {}: {}", it->first.string(), it->second.string(),
+                   ec.message());
+      }
+      for (const fs::path& p : created_) fs::remove(p, ec);
+    } else {
+      for (const auto& [file, backup] : backups_) fs::remove(backup, ec);
+    }
+    for (const fs::path& p : temps_) fs::remove(p, ec);
+    fs::remove(dir_, ec);  // fails (harmlessly) while anything else is in it
+  }
+  // A path in the staging folder, removed at the end.
+  fs::path temp(const std::string& name) {
+    fs::create_directories(dir_);
+    temps_.push_back(dir_ / name);
+    fs::remove(temps_.back());
+    return temps_.back();
+  }
+  void will_replace(const fs::path& file) {
+    fs::create_directories(dir_);
+    const fs::path backup = dir_ / fmt::format("backup-{}-{}", backups_.size(), file.filename().string());
+    fs::remove(backup);
+    std::error_code ec;
+    fs::create_hard_link(file, backup, ec);
+    if (ec) fs::copy_file(file, backup, fs::copy_options::overwrite_existing);
+    backups_.emplace_back(file, backup);
+  }
+  void will_create(const fs::path& file) { created_.push_back(file); }
+  void commit() { committed_ = true; }
+
+ private:
+  fs::path dir_;
+  std::vector<std::pair<fs::path, fs::path>> backups_;  // (file, old content)
+  std::vector<fs::path> created_, temps_;
+  bool committed_ = false;
+};
 
 ColumnSpec column_spec(const FeatureSpec& f) {
   ColumnSpec c;
@@ -85,6 +155,7 @@ ColumnSpec column_spec(const FeatureSpec& f) {
   } else {
     c.kind = ColumnSpec::Kind::kList;
     c.list_length = f.shape[0];
+    if (f.shape.size() >= 2) c.list_shape.assign(f.shape.begin(), f.shape.end());
   }
   return c;
 }
@@ -170,6 +241,11 @@ std::unique_ptr<LeRobotDatasetWriter> LeRobotDatasetWriter::create(const fs::pat
   if (options.chunks_size <= 0 || options.row_group_size <= 0) {
     throw InvalidArgument("dataset writer: chunks_size and row_group_size must be > 0");
   }
+  if (!(options.data_files_size_in_mb > 0) || !(options.video_files_size_in_mb > 0)) {
+    throw InvalidArgument(
+        fmt::format("dataset writer: data_files_size_in_mb = {} and video_files_size_in_mb = {} must be > 0",
+                    options.data_files_size_in_mb, options.video_files_size_in_mb));
+  }
   std::unique_ptr<LeRobotDatasetWriter> w(new LeRobotDatasetWriter());
   w->root_ = root;
   w->options_ = options;
@@ -209,11 +285,11 @@ std::unique_ptr<LeRobotDatasetWriter> LeRobotDatasetWriter::create(const fs::pat
         throw InvalidArgument(
             fmt::format("dataset writer: feature '{}': dtype '{}' is not supported", f.key, f.dtype));
       }
-      if (f.shape.size() != 1 || f.shape[0] <= 0) {
-        throw InvalidArgument(
-            fmt::format("dataset writer: feature '{}' needs shape [1] or [D], got {} (2-D+ features are not "
-                        "supported yet)",
-                        f.key, shape_to_string(f.shape)));
+      const bool positive = std::all_of(f.shape.begin(), f.shape.end(), [](int64_t d) { return d > 0; });
+      if (f.shape.empty() || f.shape.size() > 5 || !positive) {
+        throw InvalidArgument(fmt::format(
+            "dataset writer: feature '{}' needs shape [1], [D] or up to 5 positive dimensions, got {}", f.key,
+            shape_to_string(f.shape)));
       }
     }
     FeatureSpec copy = f;
@@ -271,18 +347,31 @@ int64_t LeRobotDatasetWriter::import_episode(const fs::path& data_file,
                                              const std::vector<std::string>& episode_tasks,
                                              const DatasetStats& stats) {
   const int64_t ep = static_cast<int64_t>(episodes_.size());
-  const std::map<std::string, int64_t> ints = path_fields(ep);
+  const bool v21 = options_.version == FormatVersion::kV21;
   Episode e;
   e.episode_index = ep;
   e.length = length;
   e.tasks = episode_tasks;
   e.from_index = episodes_.empty() ? 0 : episodes_.back().to_index;
   e.to_index = e.from_index + length;
+  EpisodeFiles files;
+  // Byte-for-byte copies: each imported episode gets files of its own (the copied files keep
+  // their source's schema, so later episodes must not be appended to them).
+  FileCursor data_next = v21 ? FileCursor{} : next_file(data_cursor_);
+  data_next.committed = -1;
+  std::map<std::string, FileCursor> video_next = video_cursors_;
+  const std::map<std::string, int64_t> ints =
+      v21 ? path_fields(ep)
+          : std::map<std::string, int64_t>{{"chunk_index", data_next.chunk}, {"file_index", data_next.file}};
   e.data_file = expand_template(info_.data_path, {}, ints, "data_path");
+  files.data_chunk = data_next.chunk;
+  files.data_file = data_next.file;
+  FileTransaction tx(root_ / ".staging");
   auto copy = [&](const fs::path& from, const fs::path& to) {
     fs::create_directories((root_ / to).parent_path());
     const fs::path tmp = io::temp_path_for(root_ / to);
     fs::copy_file(from, tmp, fs::copy_options::overwrite_existing);
+    tx.will_create(root_ / to);
     io::publish_file_atomically(tmp, root_ / to);
   };
   copy(data_file, e.data_file);
@@ -290,34 +379,67 @@ int64_t LeRobotDatasetWriter::import_episode(const fs::path& data_file,
     const auto it = videos.find(key);
     if (it == videos.end())
       throw InvalidArgument(fmt::format("import_episode {}: no video for camera '{}'", ep, key));
+    std::map<std::string, int64_t> vints = path_fields(ep);
+    if (!v21) {
+      FileCursor& c = video_next[key];
+      c = next_file(c);
+      c.committed = -1;
+      vints = {{"chunk_index", c.chunk}, {"file_index", c.file}};
+      files.videos[key] = {c.chunk, c.file};
+    }
     CameraSegment seg;
-    seg.file = expand_template(*info_.video_path, {{"video_key", key}}, ints, "video_path");
+    seg.file = expand_template(*info_.video_path, {{"video_key", key}}, vints, "video_path");
     seg.to_timestamp_s = static_cast<double>(length) / options_.fps;
     copy(it->second, seg.file);
     e.videos[key] = seg;
   }
-  commit_episode(std::move(e), stats, tasks_);
+  commit_episode(std::move(e), std::move(files), stats, tasks_);
+  data_cursor_ = data_next;
+  video_cursors_ = video_next;
+  tx.commit();
   return ep;
 }
 
 std::map<std::string, int64_t> LeRobotDatasetWriter::path_fields(int64_t ep) const {
-  const int64_t chunk = ep / options_.chunks_size;
-  if (options_.version == FormatVersion::kV21) return {{"episode_chunk", chunk}, {"episode_index", ep}};
-  return {{"chunk_index", chunk}, {"file_index", ep % options_.chunks_size}};
+  // v2.1 only: one file per episode, named by it.
+  return {{"episode_chunk", ep / options_.chunks_size}, {"episode_index", ep}};
 }
 
-void LeRobotDatasetWriter::commit_episode(Episode episode, DatasetStats stats,
+LeRobotDatasetWriter::FileCursor LeRobotDatasetWriter::next_file(const FileCursor& c) const {
+  FileCursor next;
+  if (c.file < 0) return next.file = 0, next;
+  next.chunk = c.chunk;
+  next.file = c.file + 1;
+  if (next.file >= options_.chunks_size) next.chunk += 1, next.file = 0;
+  return next;
+}
+
+void LeRobotDatasetWriter::step(const std::string& name) const {
+  if (options_.test_step_hook) options_.test_step_hook(name);
+}
+
+void LeRobotDatasetWriter::commit_episode(Episode episode, EpisodeFiles files, DatasetStats stats,
                                           std::vector<std::string> tasks) {
   std::vector<std::string> old_tasks = std::move(tasks_);
   tasks_ = std::move(tasks);
   episodes_.push_back(std::move(episode));
+  episode_files_.push_back(std::move(files));
   episode_stats_.push_back(std::move(stats));
   try {
-    write_metadata();
+    write_metadata(/*with_steps=*/true);
   } catch (...) {
     episodes_.pop_back();
+    episode_files_.pop_back();
     episode_stats_.pop_back();
     tasks_ = std::move(old_tasks);
+    // Best effort: the tables and stats.json may already describe the failed episode (harmless
+    // while info.json does not count it, but stats.json would be off); write the old state back.
+    try {
+      write_metadata();
+    } catch (const std::exception& e) {
+      log_warn("dataset writer: rewriting the metadata of {} after a failed save: {}", root_.string(),
+               e.what());
+    }
     throw;
   }
 }
@@ -370,7 +492,6 @@ int64_t LeRobotDatasetWriter::save_episode() {
   const int64_t n = static_cast<int64_t>(frames_);
   const bool v21 = options_.version == FormatVersion::kV21;
   const int64_t from = episodes_.empty() ? 0 : episodes_.back().to_index;
-  const std::map<std::string, int64_t> ints = path_fields(ep);
 
   std::vector<std::string> tasks = tasks_;
   std::vector<int64_t> task_index(n);
@@ -390,7 +511,6 @@ int64_t LeRobotDatasetWriter::save_episode() {
   e.tasks = episode_tasks;
   e.from_index = from;
   e.to_index = from + n;
-  e.data_file = expand_template(info_.data_path, {}, ints, "data_path");
   DatasetStats stats;
   const bool quantiles = !v21;
 
@@ -416,13 +536,14 @@ int64_t LeRobotDatasetWriter::save_episode() {
     } else {
       const DType dtype = *f.numeric_dtype();
       Shape shape{n};
-      if (f.shape != Shape{1}) shape.push_back(f.shape[0]);
+      if (f.shape != Shape{1}) shape.insert(shape.end(), f.shape.begin(), f.shape.end());
       in.values = Array::zeros(dtype, shape);
       std::memcpy(in.values.raw_mutable(), columns_[i].data(), columns_[i].size());
       const int64_t dim = shape_numel(f.shape);
       std::vector<double> values(n * dim);
       for (int64_t k = 0; k < n * dim; ++k) values[k] = in.values.value_as_double(k);
       stats[f.key] = compute_feature_stats(values, n, dim, quantiles);
+      if (f.shape.size() >= 2) stats[f.key].shape = f.shape;  // per element, in the feature's shape
     }
     inputs.push_back(std::move(in));
   }
@@ -450,9 +571,29 @@ int64_t LeRobotDatasetWriter::save_episode() {
   io::parquet::WriterOptions parquet;
   parquet.key_value_metadata.push_back(
       {"huggingface", io::parquet::ParquetWriter::huggingface_metadata(specs)});
-  const fs::path data_path = root_ / e.data_file;
-  fs::create_directories(data_path.parent_path());
+  // v2.1 writes each file under its final name (one per episode, named by it: a file of an
+  // uncommitted episode is never referenced). v3.0 stages the episode's files, then appends them
+  // to the current files or starts new ones; see the crash-safety argument in the header.
+  FileTransaction tx(root_ / ".staging");
+  EpisodeFiles files;
+  FileCursor data_next = data_cursor_;
+  std::map<std::string, FileCursor> video_next = video_cursors_;
+  auto file_name = [&](const std::string& pattern, const FileCursor& c, const std::string& key) {
+    return fs::path(expand_template(pattern,
+                                    key.empty() ? std::map<std::string, std::string>{}
+                                                : std::map<std::string, std::string>{{"video_key", key}},
+                                    {{"chunk_index", c.chunk}, {"file_index", c.file}}, pattern));
+  };
+  // May `c` take `add_bytes` more? LeRobot's rule: start a new file when current + added >= limit.
+  auto fits = [&](const FileCursor& c, const fs::path& current, double add_bytes, double limit_mb) {
+    if (c.file < 0 || c.committed < 0) return false;
+    return static_cast<double>(fs::file_size(current)) + add_bytes < limit_mb * kBytesPerMb;
+  };
   {
+    const fs::path data_path =
+        v21 ? root_ / expand_template(info_.data_path, {}, path_fields(ep), "data_path")
+            : tx.temp(fmt::format("episode-{:06d}.parquet", ep));
+    fs::create_directories(data_path.parent_path());
     io::parquet::ParquetWriter writer(data_path.string(), specs, parquet);
     const int64_t group = v21 ? options_.row_group_size : n;  // v3.0: one row group per episode
     for (int64_t start = 0; start < n; start += group) {
@@ -473,6 +614,43 @@ int64_t LeRobotDatasetWriter::save_episode() {
       writer.write_row_group(part);
     }
     writer.close();
+    if (v21) {
+      e.data_file = expand_template(info_.data_path, {}, path_fields(ep), "data_path");
+    } else {
+      step("data_staged");
+      const fs::path current = root_ / file_name(info_.data_path, data_cursor_, "");
+      if (fits(data_cursor_, current, static_cast<double>(fs::file_size(data_path)),
+               options_.data_files_size_in_mb)) {
+        with_context(fmt::format("appending episode {} to {}", ep, current.string()), [&] {
+          const auto old_file = io::parquet::ParquetReader::open(current.string());
+          const auto new_file = io::parquet::ParquetReader::open(data_path.string());
+          if (old_file->num_row_groups() < data_cursor_.committed) {
+            throw FormatError(fmt::format("{}: has {} row groups, the committed episodes in it need {}",
+                                          current.string(), old_file->num_row_groups(),
+                                          data_cursor_.committed));
+          }
+          std::vector<int> committed(static_cast<size_t>(data_cursor_.committed));
+          for (size_t g = 0; g < committed.size(); ++g) committed[g] = static_cast<int>(g);
+          tx.will_replace(current);
+          io::parquet::ParquetWriter combined(current.string(), specs, parquet);
+          combined.copy_row_groups(*old_file, committed);  // only committed groups: never a stale tail
+          combined.copy_row_groups(*new_file, {0});
+          combined.close();
+        });
+        data_next.committed += 1;
+      } else {
+        data_next = next_file(data_cursor_);
+        data_next.committed = 1;
+        const fs::path target = root_ / file_name(info_.data_path, data_next, "");
+        fs::create_directories(target.parent_path());
+        tx.will_create(target);
+        io::publish_file_atomically(data_path, target);
+      }
+      e.data_file = file_name(info_.data_path, data_next, "");
+      files.data_chunk = data_next.chunk;
+      files.data_file = data_next.file;
+      step("data_published");
+    }
   }
 
   // Videos and camera statistics.
@@ -482,13 +660,51 @@ int64_t LeRobotDatasetWriter::save_episode() {
     Array frames = Array::zeros(DType::kUInt8, {n, f.shape[0], f.shape[1], 3});
     std::memcpy(frames.raw_mutable(), columns_[i].data(), columns_[i].size());
     if (f.is_video()) {
-      CameraSegment seg;
-      seg.file = expand_template(*info_.video_path, {{"video_key", f.key}}, ints, "video_path");
-      seg.to_timestamp_s = static_cast<double>(n) / options_.fps;
-      fs::create_directories((root_ / seg.file).parent_path());
-      with_context(fmt::format("episode {} camera '{}'", ep, f.key),
-                   [&] { io::encode_video(root_ / seg.file, frames, options_.video); });
-      e.videos[f.key] = seg;
+      with_context(fmt::format("episode {} camera '{}'", ep, f.key), [&] {
+        CameraSegment seg;
+        seg.to_timestamp_s = static_cast<double>(n) / options_.fps;
+        if (v21) {
+          seg.file =
+              expand_template(*info_.video_path, {{"video_key", f.key}}, path_fields(ep), "video_path");
+          fs::create_directories((root_ / seg.file).parent_path());
+          io::encode_video(root_ / seg.file, frames, options_.video);
+          e.videos[f.key] = seg;
+          return;
+        }
+        const fs::path staged = tx.temp(fmt::format("episode-{:06d}-camera-{}.mp4", ep, i));
+        io::encode_video(staged, frames, options_.video);
+        const FileCursor current_cursor =
+            video_cursors_.count(f.key) ? video_cursors_.at(f.key) : FileCursor{};
+        FileCursor& c = video_next[f.key];
+        const fs::path current = root_ / file_name(*info_.video_path, current_cursor, f.key);
+        if (fits(current_cursor, current, static_cast<double>(fs::file_size(staged)),
+                 options_.video_files_size_in_mb)) {
+          tx.will_replace(current);
+          const std::vector<io::VideoSegment> parts = io::concat_videos({current, staged}, current);
+          if (parts[0].num_frames != current_cursor.committed || parts[1].num_frames != n) {
+            throw FormatError(fmt::format(
+                "{}: held {} frames (the committed episodes have {}), the episode {} "
+                "(expected {})",
+                current.string(), parts[0].num_frames, current_cursor.committed, parts[1].num_frames, n));
+          }
+          // Frame j of the episode is at (offset + j) / fps in the file: from_timestamp is that
+          // offset, computed from integers.
+          seg.from_timestamp_s = parts[1].from_timestamp_s;
+          seg.to_timestamp_s = parts[1].to_timestamp_s;
+          c.committed += n;
+        } else {
+          c = next_file(current_cursor);
+          c.committed = n;
+          const fs::path target = root_ / file_name(*info_.video_path, c, f.key);
+          fs::create_directories(target.parent_path());
+          tx.will_create(target);
+          io::publish_file_atomically(staged, target);
+        }
+        seg.file = file_name(*info_.video_path, c, f.key);
+        files.videos[f.key] = {c.chunk, c.file};
+        e.videos[f.key] = seg;
+        step("video_published:" + f.key);
+      });
     }
     // Per channel over the sampled frames, values / 255.
     const std::vector<int64_t> sample = sample_indices(n);
@@ -506,12 +722,16 @@ int64_t LeRobotDatasetWriter::save_episode() {
     stats[f.key] = cam;
   }
 
-  commit_episode(std::move(e), std::move(stats), std::move(tasks));
+  commit_episode(std::move(e), std::move(files), std::move(stats), std::move(tasks));
+  data_cursor_ = data_next;
+  video_cursors_ = video_next;
+  tx.commit();
+  step("committed");
   clear_episode();
   return ep;
 }
 
-void LeRobotDatasetWriter::write_metadata() {
+void LeRobotDatasetWriter::write_metadata(bool with_steps) {
   const int64_t frames = episodes_.empty() ? 0 : episodes_.back().to_index;
   const bool v21 = options_.version == FormatVersion::kV21;
   const fs::path meta = root_ / "meta";
@@ -552,6 +772,7 @@ void LeRobotDatasetWriter::write_metadata() {
                                        {"dataset_from_index", ColumnSpec::Kind::kScalar, DType::kInt64},
                                        {"dataset_to_index", ColumnSpec::Kind::kScalar, DType::kInt64}};
       const int64_t n = static_cast<int64_t>(episodes_.size());
+      std::vector<ColumnInput> in_stats;
       std::vector<int64_t> ep(n), len(n), chunk(n), file(n), from(n), to(n);
       ColumnInput task_column;
       std::vector<int64_t> task_offsets{0};
@@ -559,8 +780,8 @@ void LeRobotDatasetWriter::write_metadata() {
         const Episode& e = episodes_[i];
         ep[i] = e.episode_index;
         len[i] = e.length;
-        chunk[i] = e.episode_index / options_.chunks_size;
-        file[i] = e.episode_index % options_.chunks_size;
+        chunk[i] = episode_files_[i].data_chunk;
+        file[i] = episode_files_[i].data_file;
         from[i] = e.from_index;
         to[i] = e.to_index;
         task_column.strings.insert(task_column.strings.end(), e.tasks.begin(), e.tasks.end());
@@ -577,9 +798,11 @@ void LeRobotDatasetWriter::write_metadata() {
       in[6].values = Array::from_vector(to, {n});
       for (const auto& key : info_.video_keys()) {
         std::vector<double> t0(n), t1(n);
+        std::vector<int64_t> vchunk(n), vfile(n);
         for (int64_t i = 0; i < n; ++i) {
           t0[i] = episodes_[i].videos.at(key).from_timestamp_s;
           t1[i] = episodes_[i].videos.at(key).to_timestamp_s;
+          std::tie(vchunk[i], vfile[i]) = episode_files_[i].videos.at(key);
         }
         const std::string p = "videos/" + key + "/";
         specs.push_back({p + "chunk_index", ColumnSpec::Kind::kScalar, DType::kInt64});
@@ -587,8 +810,8 @@ void LeRobotDatasetWriter::write_metadata() {
         specs.push_back({p + "from_timestamp", ColumnSpec::Kind::kScalar, DType::kFloat64});
         specs.push_back({p + "to_timestamp", ColumnSpec::Kind::kScalar, DType::kFloat64});
         ColumnInput a, b, c, d;
-        a.values = Array::from_vector(chunk, {n});
-        b.values = Array::from_vector(file, {n});
+        a.values = Array::from_vector(vchunk, {n});
+        b.values = Array::from_vector(vfile, {n});
         c.values = Array::from_vector(t0, {n});
         d.values = Array::from_vector(t1, {n});
         in.push_back(a);
@@ -596,6 +819,83 @@ void LeRobotDatasetWriter::write_metadata() {
         in.push_back(c);
         in.push_back(d);
       }
+      // Per-episode statistics, flattened as LeRobot does: stats/<feature>/<stat>.
+      for (const FeatureSpec& f : info_.features) {
+        for (const char* stat : kStatOrder) {
+          const FeatureStats* first = nullptr;
+          for (const DatasetStats& st : episode_stats_) {
+            const auto it = st.find(f.key);
+            if (it != st.end() && it->second.has(stat)) {
+              first = &it->second;
+              break;
+            }
+          }
+          if (first == nullptr) continue;
+          const bool is_count = std::string(stat) == "count";
+          ColumnSpec spec{"stats/" + f.key + "/" + stat, ColumnSpec::Kind::kList,
+                          is_count ? DType::kInt64 : DType::kFloat64};
+          const int64_t numel = is_count ? 1 : static_cast<int64_t>(first->get(stat).size());
+          // Nested when every episode has it in the same multi-dimensional shape (images [3, 1, 1]).
+          bool nested = !is_count && first->shape.size() >= 2 && shape_numel(first->shape) == numel;
+          std::vector<bool> valid(n, false);
+          for (int64_t i = 0; i < n; ++i) {
+            const auto it = episode_stats_[i].find(f.key);
+            if (it == episode_stats_[i].end() || !it->second.has(stat)) continue;
+            valid[i] = true;
+            const auto& v = it->second.get(stat);
+            if (static_cast<int64_t>(v.size()) != numel || it->second.shape != first->shape) nested = false;
+          }
+          ColumnInput col;
+          std::vector<double> flat;
+          std::vector<int64_t> counts, offsets{0};
+          Array validity = Array::zeros(DType::kBool, {n});
+          for (int64_t i = 0; i < n; ++i) {
+            validity.mutable_span<bool>()[i] = valid[i];
+            if (valid[i]) {
+              const auto& v = episode_stats_[i].at(f.key).get(stat);
+              if (is_count) {
+                counts.push_back(static_cast<int64_t>(std::llround(v.at(0))));
+              } else {
+                flat.insert(flat.end(), v.begin(), v.end());
+              }
+            } else if (nested) {
+              flat.insert(flat.end(), static_cast<size_t>(numel), 0.0);  // placeholder of a null row
+            } else if (is_count) {
+              counts.push_back(0);  // dropped: the row is null
+            }
+            offsets.push_back(is_count ? static_cast<int64_t>(counts.size())
+                                       : static_cast<int64_t>(flat.size()));
+          }
+          if (is_count) {
+            // Null rows hold no element: rebuild the offsets over the valid counts only.
+            std::vector<int64_t> kept, offs{0};
+            for (int64_t i = 0; i < n; ++i) {
+              if (valid[i]) kept.push_back(counts[i]);
+              offs.push_back(static_cast<int64_t>(kept.size()));
+            }
+            col.values = Array::from_vector(kept, {static_cast<int64_t>(kept.size())});
+            col.offsets = Array::from_vector(offs, {n + 1});
+          } else if (nested) {
+            spec.list_shape.assign(first->shape.begin(), first->shape.end());
+            Shape shape{n};
+            shape.insert(shape.end(), first->shape.begin(), first->shape.end());
+            col.values = Array::from_vector(flat, shape);
+          } else {
+            col.values = Array::from_vector(flat, {static_cast<int64_t>(flat.size())});
+            col.offsets = Array::from_vector(offsets, {n + 1});
+          }
+          if (std::find(valid.begin(), valid.end(), false) != valid.end()) col.validity = validity;
+          specs.push_back(spec);
+          in_stats.push_back(std::move(col));
+        }
+      }
+      for (const char* key : {"meta/episodes/chunk_index", "meta/episodes/file_index"}) {
+        specs.push_back({key, ColumnSpec::Kind::kScalar, DType::kInt64});
+        ColumnInput zero;
+        zero.values = Array::from_vector(std::vector<int64_t>(n, 0), {n});
+        in_stats.push_back(std::move(zero));
+      }
+      for (auto& c : in_stats) in.push_back(std::move(c));
       const fs::path path = meta / "episodes" / "chunk-000" / "file-000.parquet";
       fs::create_directories(path.parent_path());
       if (n > 0) {
@@ -620,8 +920,8 @@ void LeRobotDatasetWriter::write_metadata() {
   }
   info["chunks_size"] = options_.chunks_size;
   if (!v21) {
-    info["data_files_size_in_mb"] = 100;
-    info["video_files_size_in_mb"] = 200;
+    info["data_files_size_in_mb"] = options_.data_files_size_in_mb;
+    info["video_files_size_in_mb"] = options_.video_files_size_in_mb;
   }
   info["fps"] = options_.fps;
   info["splits"] = {{"train", fmt::format("0:{}", episodes_.size())}};
@@ -631,7 +931,8 @@ void LeRobotDatasetWriter::write_metadata() {
   for (const auto& f : info_.features) features[f.key] = feature_json(f, options_.fps, options_.video);
   info["features"] = features;
   if (!options_.extra_info_json.empty()) info["fluxvla"] = json::parse(options_.extra_info_json);
-  write_text(meta / "info.json", info.dump(4));
+  if (with_steps) step("metadata_written");
+  write_text(meta / "info.json", info.dump(4));  // the commit point
 }
 
 }  // namespace fluxvla::data::lerobot

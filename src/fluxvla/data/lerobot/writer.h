@@ -13,17 +13,60 @@
 // camera (per channel, values / 255, over LeRobot's evenly spaced frame sample), tasks, episode
 // metadata and info.json.
 //
-// Crash safety: an episode is written completely or not at all. Every file is written under a
-// temporary name and renamed; info.json is written last and is the commit point: the reader
-// trusts its totals and ignores metadata of an episode whose save was interrupted. The dataset
-// is readable after every save_episode().
-// Layout note: v3.0 files hold one episode each (data file and per-camera video; file_index =
-// episode index within its chunk); LeRobot packs several episodes per file up to
-// data_files_size_in_mb. Both layouts are valid v3.0 and load in LeRobot and here.
+// v3.0 file packing (as LeRobot): data/chunk-C/file-F.parquet holds consecutive episodes, one row
+// group each, and videos/<cam>/chunk-C/file-F.mp4 concatenates them per camera (stream copy,
+// io::concat_videos). A new episode goes into the current file unless the current file's size
+// plus the episode's own file size would reach `data_files_size_in_mb` (`video_files_size_in_mb`
+// per camera, each camera rolling over on its own); then it starts the next file. File indices
+// run 0..chunks_size-1 per chunk directory, then continue in the next chunk. The episode rows of
+// meta/episodes/chunk-000/file-000.parquet record data/chunk_index, data/file_index,
+// dataset_from_index, dataset_to_index, per camera videos/<cam>/chunk_index, file_index,
+// from_timestamp (= frames before the episode in that mp4 / fps, exact: it is the episode's
+// first pts) and to_timestamp, and the episode's statistics as stats/<feature>/<stat> columns
+// (list<double>; count list<int64>; camera statistics nested [3, 1, 1] as LeRobot writes them).
+//
+// Appending to a data file rewrites it: the committed row groups are copied byte for byte
+// (ParquetWriter::copy_row_groups: no decoding or re-encoding) followed by the new episode's row
+// group, then the footer. Each append therefore reads and writes the whole current file (O(file)
+// disk I/O per episode, O(limit^2 / episode size) over a file's life). Measured (2-core shared
+// VM, tests/data/tools/lerobot_write_tool --state-dim=1000 --frames=1000 --no-video, 650 KB
+// episodes): save_episode() into a ~50 MB file takes ~0.68 s against ~0.55 s when every episode
+// starts its own file, i.e. ~0.1-0.2 s per append at 50 MB, fsync included. Appending a video
+// remuxes the current mp4 with the new episode (stream copy; also O(file) per episode).
+//
+// Crash safety: an episode is written completely or not at all, and the dataset is readable
+// with all previously saved episodes whatever point of save_episode() the process dies at.
+// Every file is published by writing a temporary, fsync and rename; info.json is written last
+// and is the commit point (the reader trusts its totals and ignores episode-table rows beyond
+// them). The order in save_episode() and why each intermediate state is valid:
+//   1. the episode's own parquet and mp4s are written into <root>/.staging/ (no reader looks there);
+//   2. data file: appending -> the combined file (old row groups, unchanged, then the new one)
+//      replaces the current file by rename. The old metadata's row ranges all lie in the old
+//      row groups, which keep their rows and order, so the old metadata stays true of the new
+//      file; the extra trailing rows are not referenced until info.json commits. Starting a new
+//      file -> a file no committed metadata names;
+//   3. each camera: the same with the concatenated mp4 — the committed episodes' frames keep
+//      their pts (the old file is the first input of the stream copy), the new ones follow;
+//   4. tasks.parquet, the episode table and stats.json are rewritten (they list the new episode,
+//      which readers ignore until info.json counts it);
+//   5. info.json commits.
+// The new metadata never points at missing rows or frames because it is only committed (5) after
+// every file it names was renamed into place (2, 3). Before replacing a file, a hard link to its
+// old content is kept in .staging/; if save_episode() throws before the commit, the old files are
+// renamed back, files it created are removed and the metadata is rewritten for the old state,
+// so the dataset and the writer are exactly as before the call and a retry cannot duplicate
+// rows or frames. After a crash (no unwinding) the current data / video file may keep the
+// uncommitted episode's rows / frames at its end and .staging/ may keep litter: our reader and
+// validate ignore both; tools that glob data/*.parquet instead of following the episode table
+// (LeRobot's hf_dataset loader) see the extra trailing rows — remove the last rows beyond
+// total_frames, or re-record, before using such a dataset with them.
+// import_episode() (conversions) copies the source files byte for byte, so each imported episode
+// starts its own data file and video files (one episode per file, still valid v3.0).
 // Thread-safety: one writer per dataset, one thread.
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -45,6 +88,16 @@ struct LeRobotWriterOptions {
   int64_t chunks_size = 1000;
   int64_t row_group_size = 1000;  // data rows per Parquet row group
   io::VideoEncoderOptions video;  // codec / crf / gop; fps is taken from `fps`
+  // v3.0 packing limits (info.json keys of the same names; LeRobot's defaults). A file is closed
+  // when its size plus the next episode's would reach the limit; an episode larger than the limit
+  // gets a file of its own.
+  double data_files_size_in_mb = 100;
+  double video_files_size_in_mb = 200;
+  // Testing only: called with the name of each step of save_episode() as it completes
+  // ("data_staged", "data_published", "video_published:<camera>", "metadata_written" (before
+  // info.json), "committed" (after info.json)). Throwing before "committed" aborts the save (the
+  // rollback path); exiting the process simulates a crash at that point.
+  std::function<void(const std::string& step)> test_step_hook;
   // JSON object stored in info.json under "fluxvla" (e.g. embodiment conventions of a
   // conversion); LeRobot ignores unknown keys. Empty: none.
   std::string extra_info_json;
@@ -52,9 +105,10 @@ struct LeRobotWriterOptions {
 
 class LeRobotDatasetWriter {
  public:
-  // `features`: the user features (not the five default ones). Numeric features of shape [1] or
-  // [D]; "string" features of shape [1]; cameras with dtype "video" and shape [H, W, 3].
-  // `root` must not exist or be empty. Throws InvalidArgument naming the feature.
+  // `features`: the user features (not the five default ones). Numeric features of shape [1], [D]
+  // or 2-D..5-D (stored as nested lists, HF datasets' Array2D..Array5D); "string" features of shape [1];
+  // cameras with dtype "video" and shape [H, W, 3]. `root` must not exist or be empty. Throws InvalidArgument
+  // naming the feature.
   static std::unique_ptr<LeRobotDatasetWriter> create(const std::filesystem::path& root,
                                                       std::vector<FeatureSpec> features,
                                                       LeRobotWriterOptions options = {});
@@ -69,8 +123,9 @@ class LeRobotDatasetWriter {
   // shape; the episode buffer is unchanged then.
   void add_frame(const Sample& frame);
   int64_t episode_frames() const { return static_cast<int64_t>(frames_); }
-  // Writes the buffered episode; returns its episode_index. On failure the dataset is left as it
-  // was before the call (the episode buffer is kept, so the caller may retry or clear).
+  // Writes the buffered episode; returns its episode_index. On failure (an exception) the dataset
+  // files and the writer are left as they were before the call (the episode buffer is kept, so
+  // the caller may retry or clear). Throws IoError / FormatError naming the file.
   int64_t save_episode();
   void clear_episode();
 
@@ -88,12 +143,25 @@ class LeRobotDatasetWriter {
 
  private:
   LeRobotDatasetWriter() = default;
-  void write_metadata();
+  struct FileCursor {  // the file episodes are currently appended to
+    int64_t chunk = 0;
+    int64_t file = -1;      // < 0: none yet
+    int64_t committed = 0;  // data: row groups of committed episodes; video: their frames
+  };
+  struct EpisodeFiles {  // where an episode's data and videos live (v3.0 chunk / file indices)
+    int64_t data_chunk = 0, data_file = 0;
+    std::map<std::string, std::pair<int64_t, int64_t>> videos;
+  };
+  // Rewrites every metadata file, info.json last; `with_steps` calls the test hook before it.
+  void write_metadata(bool with_steps = false);
+  void step(const std::string& name) const;
+  FileCursor next_file(const FileCursor& c) const;
   // Template fields of episode `ep`'s file paths (chunk / file or episode indices).
   std::map<std::string, int64_t> path_fields(int64_t episode) const;
   // Appends the episode to the in-memory dataset and writes the metadata (info.json last);
   // on failure restores the in-memory state and rethrows.
-  void commit_episode(Episode episode, DatasetStats stats, std::vector<std::string> tasks);
+  void commit_episode(Episode episode, EpisodeFiles files, DatasetStats stats,
+                      std::vector<std::string> tasks);
 
   std::filesystem::path root_;
   LeRobotWriterOptions options_;
@@ -109,10 +177,13 @@ class LeRobotDatasetWriter {
   std::vector<Episode> episodes_;
   std::vector<std::string> tasks_;
   std::vector<DatasetStats> episode_stats_;
+  std::vector<EpisodeFiles> episode_files_;  // parallel to episodes_
+  FileCursor data_cursor_;
+  std::map<std::string, FileCursor> video_cursors_;
 };
 
 // Statistics of one feature over `rows` frames of `dim` float64 values each (row-major).
-// `quantiles` adds q01 q10 q50 q90 q99.
+// `quantiles` adds q01 q10 q50 q90 q99. The result's shape is [dim].
 FeatureStats compute_feature_stats(const std::vector<double>& values, int64_t rows, int64_t dim,
                                    bool quantiles);
 

@@ -1,9 +1,11 @@
 #include "fluxvla/io/parquet/writer.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <unordered_map>
@@ -13,6 +15,7 @@
 #include "fluxvla/io/atomic_file_writer.h"
 #include "fluxvla/io/parquet/compression.h"
 #include "fluxvla/io/parquet/encoding.h"
+#include "fluxvla/io/parquet/reader.h"
 
 namespace fluxvla::io::parquet {
 namespace {
@@ -119,6 +122,61 @@ int64_t rows_of(const ColumnSpec& spec, const ColumnInput& in) {
     case ColumnSpec::Kind::kStringList: return in.offsets ? in.offsets->numel() - 1 : 0;
     default: return static_cast<int64_t>(in.strings.size());
   }
+}
+
+// A fixed-shape nested list column (spec.list_shape = [s1, ..., sd], d >= 2): one leaf whose
+// levels follow the 3-level LIST nesting. Each list level adds a repeated field (+1 definition)
+// and, when nullable, an optional element (+1), so max_def = n + d (1 + n) with n = nullable.
+// A value starts a new list at the outermost level whose index changed (its repetition level).
+LeafData nested_list_leaf(const ColumnSpec& spec, const ColumnInput& in, int64_t rows) {
+  const auto& dims = spec.list_shape;
+  const int64_t d = static_cast<int64_t>(dims.size());
+  Shape want{rows};
+  want.insert(want.end(), dims.begin(), dims.end());
+  if (in.offsets || in.values.shape() != want) {
+    throw InvalidArgument(fmt::format("parquet nested list column '{}': expected {}{} (no offsets), got {}",
+                                      spec.name, dtype_name(spec.dtype), shape_to_string(want),
+                                      in.values.describe()));
+  }
+  int64_t per_row = 1;
+  for (const int64_t s : dims) {
+    if (s <= 0)
+      throw InvalidArgument(
+          fmt::format("parquet nested list column '{}': dimensions must be > 0", spec.name));
+    per_row *= s;
+  }
+  std::vector<int64_t> stride(d, 1);  // elements per index step at each level
+  for (int64_t l = d - 2; l >= 0; --l) stride[l] = stride[l + 1] * dims[l + 1];
+  const int16_t n = spec.nullable ? 1 : 0;
+  LeafData leaf;
+  leaf.physical = physical_for(spec.dtype, spec.name);
+  leaf.max_def = static_cast<int16_t>(n + d * (1 + n));
+  leaf.max_rep = static_cast<int16_t>(d);
+  const Array flat = in.values.reshape({-1});
+  for (int64_t r = 0; r < rows; ++r) {
+    if (!row_valid(in, r)) {
+      leaf.def.push_back(0);
+      leaf.rep.push_back(0);
+      continue;
+    }
+    for (int64_t j = 0; j < per_row; ++j) {
+      int16_t rep = 0;
+      if (j > 0) {
+        for (int64_t l = 0; l < d; ++l) {
+          if (j % stride[l] == 0) {
+            rep = static_cast<int16_t>(l + 1);
+            break;
+          }
+        }
+      }
+      leaf.def.push_back(leaf.max_def);
+      leaf.rep.push_back(rep);
+    }
+    append_physical(flat, r * per_row, per_row, leaf.physical, &leaf);
+    leaf.num_values += static_cast<size_t>(per_row);
+  }
+  leaf.num_levels = leaf.def.size();
+  return leaf;
 }
 
 // Builds the leaf data of one column (two leaves for images).
@@ -252,6 +310,10 @@ std::vector<LeafData> leaves_for(const ColumnSpec& spec, const ColumnInput& in, 
       if (in.values.dtype() != spec.dtype) {
         throw InvalidArgument(fmt::format("parquet list column '{}': expected {} elements, got {}", spec.name,
                                           dtype_name(spec.dtype), in.values.describe()));
+      }
+      if (spec.list_shape.size() >= 2) {
+        out.push_back(nested_list_leaf(spec, in, rows));
+        return out;
       }
       std::vector<int64_t> offsets;
       if (in.offsets) {
@@ -526,7 +588,15 @@ ParquetWriter::ParquetWriter(const std::string& path, std::vector<ColumnSpec> co
         list.num_children = 1;
         metadata_.schema.push_back(group);
         metadata_.schema.push_back(list);
-        if (spec.kind == ColumnSpec::Kind::kStringList) {
+        if (spec.kind == ColumnSpec::Kind::kList && spec.list_shape.size() >= 2) {
+          for (size_t level = 1; level < spec.list_shape.size(); ++level) {
+            SchemaElement inner = group;
+            inner.name = "element";
+            metadata_.schema.push_back(inner);
+            metadata_.schema.push_back(list);
+          }
+          metadata_.schema.push_back(leaf_element("element", spec.dtype, repetition));
+        } else if (spec.kind == ColumnSpec::Kind::kStringList) {
           metadata_.schema.push_back(bytes_element("element", true));
         } else {
           metadata_.schema.push_back(leaf_element("element", spec.dtype, repetition));
@@ -588,7 +658,13 @@ void ParquetWriter::write_row_group(const std::vector<ColumnInput>& columns) {
     const ColumnSpec& spec = specs_[c];
     std::vector<std::vector<std::string>> leaf_paths;
     if (spec.kind == ColumnSpec::Kind::kList || spec.kind == ColumnSpec::Kind::kStringList) {
-      leaf_paths = {{spec.name, "list", "element"}};
+      std::vector<std::string> path{spec.name};
+      const size_t levels = std::max<size_t>(1, spec.list_shape.size());
+      for (size_t level = 0; level < levels; ++level) {
+        path.push_back("list");
+        path.push_back("element");
+      }
+      leaf_paths = {path};
     } else if (spec.kind == ColumnSpec::Kind::kImage)
       leaf_paths = {{spec.name, "bytes"}, {spec.name, "path"}};
     else
@@ -683,6 +759,64 @@ void ParquetWriter::write_row_group(const std::vector<ColumnInput>& columns) {
   failed_ = false;
 }
 
+void ParquetWriter::copy_row_groups(const ParquetReader& source, const std::vector<int>& row_groups) {
+  if (closed_) throw InvalidArgument(fmt::format("parquet writer for '{}': already closed", path_));
+  if (failed_) throw InvalidArgument(fmt::format("parquet writer for '{}': an earlier write failed", path_));
+  const FileMetaData& src = source.metadata();
+  auto same = [](const SchemaElement& a, const SchemaElement& b) {
+    return a.name == b.name && a.type == b.type && a.type_length == b.type_length &&
+           a.repetition.value_or(Repetition::kRequired) == b.repetition.value_or(Repetition::kRequired) &&
+           a.num_children == b.num_children && a.converted_type == b.converted_type;
+  };
+  bool schema_ok = src.schema.size() == metadata_.schema.size();
+  for (size_t i = 1; schema_ok && i < src.schema.size(); ++i)
+    schema_ok = same(src.schema[i], metadata_.schema[i]);
+  if (!schema_ok) {
+    throw InvalidArgument(fmt::format(
+        "parquet writer for '{}': cannot copy row groups of '{}': its schema differs", path_, source.path()));
+  }
+  failed_ = true;  // cleared on success
+  std::ifstream in(source.path(), std::ios::binary);
+  if (!in) throw IoError(fmt::format("{}: cannot open for copying row groups", source.path()));
+  std::string buffer;
+  for (const int g : row_groups) {
+    if (g < 0 || g >= source.num_row_groups()) {
+      throw InvalidArgument(fmt::format("parquet writer for '{}': '{}' has no row group {} (it has {})",
+                                        path_, source.path(), g, source.num_row_groups()));
+    }
+    RowGroup group = src.row_groups[g];
+    int64_t compressed = 0;
+    for (ColumnChunk& chunk : group.columns) {
+      ColumnMetaData& meta = *chunk.meta_data;  // the reader rejects chunks without metadata
+      // A chunk is its optional dictionary page followed by its data pages, contiguous.
+      int64_t start = meta.data_page_offset;
+      if (meta.dictionary_page_offset && *meta.dictionary_page_offset > 0)
+        start = std::min(start, *meta.dictionary_page_offset);
+      const int64_t length = meta.total_compressed_size;
+      if (start < 4 || length <= 0 || start + length > source.file_size()) {
+        throw FormatError(fmt::format("{}: row group {} column '{}': chunk [{}, +{}) is outside the file",
+                                      source.path(), g, fmt::join(meta.path_in_schema, "."), start, length));
+      }
+      buffer.resize(static_cast<size_t>(length));
+      in.seekg(start);
+      if (!in.read(buffer.data(), length))
+        throw IoError(fmt::format("{}: short read copying row group {}", source.path(), g));
+      const int64_t delta = offset_ - start;
+      meta.data_page_offset += delta;
+      if (meta.dictionary_page_offset && *meta.dictionary_page_offset > 0)
+        *meta.dictionary_page_offset += delta;
+      chunk.file_offset = chunk.file_offset > 0 ? chunk.file_offset + delta : offset_;
+      write(buffer);
+      compressed += length;
+    }
+    group.total_compressed_size = compressed;
+    metadata_.num_rows += group.num_rows;
+    num_rows_ += group.num_rows;
+    metadata_.row_groups.push_back(std::move(group));
+  }
+  failed_ = false;
+}
+
 void ParquetWriter::close() {
   if (closed_) return;
   if (failed_)
@@ -711,6 +845,12 @@ std::string ParquetWriter::huggingface_metadata(const std::vector<ColumnSpec>& c
         features[c.name] = {{"feature", {{"dtype", "string"}, {"_type", "Value"}}}, {"_type", "Sequence"}};
         break;
       case ColumnSpec::Kind::kList: {
+        if (c.list_shape.size() >= 2) {  // HF datasets' ArrayXD (LeRobot's 2-D..5-D features)
+          features[c.name] = {{"shape", c.list_shape},
+                              {"dtype", std::string(dtype_name(c.dtype))},
+                              {"_type", fmt::format("Array{}D", c.list_shape.size())}};
+          break;
+        }
         nlohmann::ordered_json f;
         f["feature"] = {{"dtype", std::string(dtype_name(c.dtype))}, {"_type", "Value"}};
         if (c.list_length >= 0) f["length"] = c.list_length;
