@@ -1,6 +1,7 @@
 add_executable(fluxvla
   main.cc
   commands_config.cc
+  commands_data.cc
   commands_dataset.cc
   commands_io.cc
   commands_io_parquet.cc

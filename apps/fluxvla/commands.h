@@ -7,6 +7,7 @@
 namespace fluxvla::app {
 
 void add_config_command(CLI::App* app);
+void add_data_command(CLI::App* app);
 void add_dataset_command(CLI::App* app);
 void add_registry_command(CLI::App* app);
 void add_io_command(CLI::App* app);

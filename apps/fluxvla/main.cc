@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   auto* version = app.add_subcommand("version", "Print the engine version and build.");
   version->callback([] { std::printf("%s\n", fluxvla::engine_version_long().c_str()); });
   fluxvla::app::add_config_command(&app);
+  fluxvla::app::add_data_command(&app);
   fluxvla::app::add_dataset_command(&app);
   fluxvla::app::add_registry_command(&app);
   fluxvla::app::add_io_command(&app);

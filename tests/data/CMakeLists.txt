@@ -6,3 +6,17 @@ endforeach()
 add_executable(lerobot_write_tool tools/lerobot_write_tool.cc)
 target_link_libraries(lerobot_write_tool PRIVATE fluxvla::data)
 fluxvla_project_target(lerobot_write_tool)
+
+# Tokenizers (src/fluxvla/data/tokenizers): unit tests, and the tool tests/interop/test_tokenizers.py drives.
+foreach(name action_bins byte_level_bpe pretokenizer sentencepiece_tokenizer unicode)
+  fluxvla_add_test(data_tokenizers_${name}_test SOURCES tokenizers/${name}_test.cc LIBS fluxvla::data LABELS data)
+endforeach()
+target_link_libraries(data_tokenizers_sentencepiece_tokenizer_test PRIVATE sentencepiece_train)  # trains test models
+add_executable(tokenizer_tool tools/tokenizer_tool.cc)
+target_link_libraries(tokenizer_tool PRIVATE fluxvla::data)
+fluxvla_project_target(tokenizer_tool)
+
+# Sample pipeline (src/fluxvla/data/pipeline).
+foreach(name pipeline_core pipeline_dataset)
+  fluxvla_add_test(data_${name}_test SOURCES pipeline/${name}_test.cc LIBS fluxvla::data LABELS data)
+endforeach()

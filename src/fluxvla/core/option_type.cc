@@ -23,6 +23,11 @@ std::string OptionType::to_string() const {
     case Kind::kComponent: return category;
     case Kind::kOptional: return "optional[" + elements.at(0).to_string() + "]";
     case Kind::kAny: return "any";
+    case Kind::kStruct: {
+      std::string out = "options {";
+      for (size_t i = 0; i < choices.size(); ++i) out += (i ? ", " : "") + choices[i];
+      return out + "}";
+    }
   }
   return "?";
 }

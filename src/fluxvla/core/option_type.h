@@ -20,6 +20,7 @@ struct OptionType {
     kComponent,  // a nested `{type: ..., ...}` block built from registry category `category`
     kOptional,   // elements[0] or null
     kAny,        // any YAML value, passed through unchecked
+    kStruct,     // a nested options struct (a map); `choices` lists its option names
   };
 
   Kind kind = Kind::kAny;
@@ -28,7 +29,7 @@ struct OptionType {
   std::string category;
 
   // "bool", "int", "float", "string", "list[float]", "[int, int]", "map[string, float]",
-  // "one of {bilinear, area}", "Transform", "optional[int]", "any".
+  // "one of {bilinear, area}", "Transform", "optional[int]", "any", "options {batch_size, ...}".
   std::string to_string() const;
 };
 

@@ -21,7 +21,8 @@
 // Supported field types: bool; int, int32_t, int64_t, size_t; float, double; std::string;
 // enum classes with an EnumTraits specialization; std::vector<T>; std::array<T, N>;
 // std::optional<T> (null = unset); std::map<std::string, T>; ConfigValue (anything, unchecked);
-// Component<Base> (a nested component of Base's registry category, see registry.h).
+// Component<Base> (a nested component of Base's registry category, see registry.h); another
+// options struct with its own visit() (a nested map, e.g. a loader's options inside `data`).
 #pragma once
 
 #include <array>
@@ -419,5 +420,22 @@ ConfigValue dump_options(const Options& options) {
   copy.visit(dumper);
   return dumper.take();
 }
+
+// A nested options struct: parsed with its own field list (unknown keys, validate()).
+template <class T>
+    struct OptionTraits < T,
+    std::enable_if_t < std::is_class_v<T>&& requires(T& t, OptionDumper& d) {
+  t.visit(d);
+} >> {static OptionType type(){OptionType t{OptionType::Kind::kStruct};
+for (const OptionSpec& spec : describe_options<T>()) t.choices.push_back(spec.name);
+return t;
+}  // namespace fluxvla
+static T parse(const ConfigValue& v, const std::string& path, const ParseContext& ctx) {
+  if (!v.is_map()) internal::throw_type_mismatch(path, type(), v);
+  return parse_options<T>(v, path, ctx);
+}
+static ConfigValue dump(const T& v) { return dump_options(v); }
+}
+;
 
 }  // namespace fluxvla

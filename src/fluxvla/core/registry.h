@@ -33,6 +33,7 @@
 #include <string>
 #include <string_view>
 #include <tuple>
+#include <type_traits>
 #include <typeindex>
 #include <vector>
 
@@ -174,14 +175,14 @@ class Registry {
       ParseContext ctx{self};
       return dump_options(parse_options<Options>(config, path, ctx, {"type"}));
     };
-    entry.factory = make_factory<Base, Options>(make, BuildArgsOf<Base>{});
+    entry.factory = make_factory<Base, Options>(make, std::type_identity<BuildArgsOf<Base>>{});
     cat.entries.emplace(name, std::move(entry));
     cat.info.types.push_back(name);
     std::sort(cat.info.types.begin(), cat.info.types.end());
   }
 
   template <class Base, class Options, class Make, class... Args>
-  FactoryOf<Base> make_factory(Make make, std::tuple<Args...>) {
+  FactoryOf<Base> make_factory(Make make, std::type_identity<std::tuple<Args...>>) {
     return [make](const ConfigValue& resolved, const BuildContext& ctx, Args... args) {
       ParseContext pctx{&ctx.registry};
       Options options = parse_options<Options>(resolved, ctx.path, pctx, {"type"});

@@ -45,3 +45,12 @@ std::string join(const std::vector<std::string>& items, std::string_view separat
 }
 
 }  // namespace fluxvla
+
+namespace fluxvla {
+
+std::string did_you_mean(std::string_view word, const std::vector<std::string>& candidates) {
+  const auto hint = closest_match(word, candidates);
+  return hint ? "; did you mean '" + *hint + "'?" : std::string();
+}
+
+}  // namespace fluxvla

@@ -14,6 +14,9 @@ size_t edit_distance(std::string_view a, std::string_view b);
 // The closest candidate when it is a plausible typo of `word` (distance <= max(2, |word|/3)).
 std::optional<std::string> closest_match(std::string_view word, const std::vector<std::string>& candidates);
 
+// "; did you mean 'x'?" when closest_match finds one, else "".
+std::string did_you_mean(std::string_view word, const std::vector<std::string>& candidates);
+
 // "a, b, c"
 std::string join(const std::vector<std::string>& items, std::string_view separator = ", ");
 

@@ -1,4 +1,5 @@
-# fluxvla::data — LeRobot datasets (and, as they land, windows, transforms, tokenizers, loader).
+# fluxvla::data — LeRobot datasets, the sample pipeline (windows, transforms, statistics,
+# sources, sampler, loader, collators, online adapter) and tokenizers.
 # Depends on io and core; never on libtorch.
 fluxvla_add_library(data
   SOURCES
@@ -10,4 +11,26 @@ fluxvla_add_library(data
     lerobot/stats.cc
     lerobot/validate.cc
     lerobot/writer.cc
-  PUBLIC_LIBS fluxvla::io)
+    data.cc
+    pipeline/collator.cc
+    pipeline/data_config.cc
+    pipeline/image_ops.cc
+    pipeline/loader.cc
+    pipeline/normalization.cc
+    pipeline/online_adapter.cc
+    pipeline/sampler.cc
+    pipeline/source.cc
+    pipeline/transform.cc
+    pipeline/transforms_image.cc
+    pipeline/transforms_keys.cc
+    pipeline/transforms_state.cc
+    pipeline/transforms_text.cc
+    pipeline/windows.cc
+    tokenizers/action_bins.cc
+    tokenizers/byte_level_bpe.cc
+    tokenizers/pretokenizer.cc
+    tokenizers/sentencepiece_tokenizer.cc
+    tokenizers/tokenizers.cc
+    tokenizers/unicode.cc
+  PUBLIC_LIBS fluxvla::io
+  PRIVATE_LIBS sentencepiece)  # Debian libsentencepiece-dev (tokenizers/sentencepiece_tokenizer.cc)
