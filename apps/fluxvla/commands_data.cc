@@ -39,6 +39,33 @@ data::DataPipeline open_pipeline(const DataArgs& args, const Registry& registry)
   return data::build_data_pipeline(registry, *section, "data");
 }
 
+// A sample as JSON: arrays as {dtype, shape, data (flat, row-major; omitted past max_elements)}.
+nlohmann::json sample_json(const Sample& sample, int64_t max_elements) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [key, value] : sample) {
+    if (const auto* a = std::get_if<Array>(&value)) {
+      nlohmann::json j = {{"dtype", dtype_name(a->dtype())}, {"shape", a->shape()}};
+      if (a->numel() <= max_elements) {
+        nlohmann::json data = nlohmann::json::array();
+        for (int64_t i = 0; i < a->numel(); ++i) data.push_back(a->value_as_double(i));
+        j["data"] = std::move(data);
+      }
+      out[key] = std::move(j);
+    } else if (const auto* s = std::get_if<std::string>(&value)) {
+      out[key] = *s;
+    } else if (const auto* l = std::get_if<std::vector<std::string>>(&value)) {
+      out[key] = *l;
+    } else if (const auto* i = std::get_if<int64_t>(&value)) {
+      out[key] = *i;
+    } else if (const auto* d = std::get_if<double>(&value)) {
+      out[key] = *d;
+    } else if (const auto* b = std::get_if<bool>(&value)) {
+      out[key] = *b;
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 void add_data_command(CLI::App* app) {
@@ -50,6 +77,8 @@ void add_data_command(CLI::App* app) {
     std::vector<int64_t> indices = {0};
     bool inference = false;
     bool batch = false;
+    bool json = false;
+    int64_t max_elements = 100000;
   };
   auto preview_args = std::make_shared<PreviewArgs>();
   auto* preview = cmd->add_subcommand(
@@ -62,27 +91,46 @@ void add_data_command(CLI::App* app) {
   preview->add_flag("--inference", preview_args->inference,
                     "Run the transforms in inference mode (no augmentation).");
   preview->add_flag("--batch", preview_args->batch, "Also print the first collated batch.");
+  preview->add_flag("--json", preview_args->json,
+                    "Print JSON instead: {samples: [{index, raw, transformed}], batch}, arrays with their values.");
+  preview->add_option("--max-elements", preview_args->max_elements, "JSON: omit the values of larger arrays.")
+      ->capture_default_str();
   preview->callback([preview_args] {
     Registry registry;
     register_all_modules(&registry);
     data::DataPipeline p = open_pipeline(*preview_args, registry);
-    std::printf("dataset: %lld samples, fps %g, groups: %s\n", static_cast<long long>(p.source->size()),
-                p.source->fps(), join(p.source->groups()).c_str());
+    const bool json = preview_args->json;
+    nlohmann::json doc = {{"size", p.source->size()}, {"fps", p.source->fps()}, {"samples", nlohmann::json::array()}};
+    if (!json) {
+      std::printf("dataset: %lld samples, fps %g, groups: %s\n", static_cast<long long>(p.source->size()),
+                  p.source->fps(), join(p.source->groups()).c_str());
+    }
     for (const int64_t index : preview_args->indices) {
       Sample s = p.source->get({index, 0, 0});
-      std::printf("\n-- sample %lld, raw --\n%s", static_cast<long long>(index), s.describe().c_str());
+      const Sample raw = s;
       p.transforms->apply(s, p.options.loader.seed, 0, index, !preview_args->inference);
+      if (json) {
+        doc["samples"].push_back({{"index", index},
+                                  {"raw", sample_json(raw, preview_args->max_elements)},
+                                  {"transformed", sample_json(s, preview_args->max_elements)}});
+        continue;
+      }
+      std::printf("\n-- sample %lld, raw --\n%s", static_cast<long long>(index), raw.describe().c_str());
       std::printf("-- sample %lld, after %zu transforms (%s) --\n%s", static_cast<long long>(index),
-                  p.transforms->size(), preview_args->inference ? "inference" : "training",
-                  s.describe().c_str());
+                  p.transforms->size(), preview_args->inference ? "inference" : "training", s.describe().c_str());
     }
     if (preview_args->batch) {
       p.options.loader.num_workers = 0;
       auto loader = p.make_loader();
       const Sample b = loader->next();
-      std::printf("\n-- batch 0 of %lld per epoch --\n%s",
-                  static_cast<long long>(loader->batches_per_epoch()), b.describe().c_str());
+      if (json) {
+        doc["batch"] = sample_json(b, preview_args->max_elements);
+      } else {
+        std::printf("\n-- batch 0 of %lld per epoch --\n%s", static_cast<long long>(loader->batches_per_epoch()),
+                    b.describe().c_str());
+      }
     }
+    if (json) std::printf("%s\n", doc.dump().c_str());
   });
 
   struct StatsArgs : DataArgs {

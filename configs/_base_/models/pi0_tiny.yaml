@@ -8,7 +8,7 @@ model:
   action_horizon: ${action_horizon}
   tokenizer:
     type: ByteLevelBPE
-    vocab: assets/tokenizers/tiny_bpe.json
+    tokenizer_path: assets/tokenizers/tiny_bpe   # tokenizer.json + tokenizer_config.json
   vision:
     type: ViT
     image_size: 96
