@@ -91,8 +91,9 @@ void add_data_command(CLI::App* app) {
   preview->add_flag("--inference", preview_args->inference,
                     "Run the transforms in inference mode (no augmentation).");
   preview->add_flag("--batch", preview_args->batch, "Also print the first collated batch.");
-  preview->add_flag("--json", preview_args->json,
-                    "Print JSON instead: {samples: [{index, raw, transformed}], batch}, arrays with their values.");
+  preview->add_flag(
+      "--json", preview_args->json,
+      "Print JSON instead: {samples: [{index, raw, transformed}], batch}, arrays with their values.");
   preview->add_option("--max-elements", preview_args->max_elements, "JSON: omit the values of larger arrays.")
       ->capture_default_str();
   preview->callback([preview_args] {
@@ -100,7 +101,8 @@ void add_data_command(CLI::App* app) {
     register_all_modules(&registry);
     data::DataPipeline p = open_pipeline(*preview_args, registry);
     const bool json = preview_args->json;
-    nlohmann::json doc = {{"size", p.source->size()}, {"fps", p.source->fps()}, {"samples", nlohmann::json::array()}};
+    nlohmann::json doc = {
+        {"size", p.source->size()}, {"fps", p.source->fps()}, {"samples", nlohmann::json::array()}};
     if (!json) {
       std::printf("dataset: %lld samples, fps %g, groups: %s\n", static_cast<long long>(p.source->size()),
                   p.source->fps(), join(p.source->groups()).c_str());
@@ -117,7 +119,8 @@ void add_data_command(CLI::App* app) {
       }
       std::printf("\n-- sample %lld, raw --\n%s", static_cast<long long>(index), raw.describe().c_str());
       std::printf("-- sample %lld, after %zu transforms (%s) --\n%s", static_cast<long long>(index),
-                  p.transforms->size(), preview_args->inference ? "inference" : "training", s.describe().c_str());
+                  p.transforms->size(), preview_args->inference ? "inference" : "training",
+                  s.describe().c_str());
     }
     if (preview_args->batch) {
       p.options.loader.num_workers = 0;
@@ -126,8 +129,8 @@ void add_data_command(CLI::App* app) {
       if (json) {
         doc["batch"] = sample_json(b, preview_args->max_elements);
       } else {
-        std::printf("\n-- batch 0 of %lld per epoch --\n%s", static_cast<long long>(loader->batches_per_epoch()),
-                    b.describe().c_str());
+        std::printf("\n-- batch 0 of %lld per epoch --\n%s",
+                    static_cast<long long>(loader->batches_per_epoch()), b.describe().c_str());
       }
     }
     if (json) std::printf("%s\n", doc.dump().c_str());

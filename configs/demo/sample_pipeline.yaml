@@ -11,7 +11,7 @@ data:
     delta_timestamps:
       observation.images.top: [0.0]
       observation.state: [-0.0333333333, 0.0]   # one step of history
-  stats_source: compute                          # exact, quantiles included
+  stats_source: compute_transformed              # exact, of the delta actions Normalize sees
   transforms:
     - {type: DeltaActions, mask: [true, true, true, true, true, false]}   # joint 5 (gripper) stays absolute
     - {type: Normalize, modes: {observation.state: mean_std, action: quantile}}

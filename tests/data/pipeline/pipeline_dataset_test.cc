@@ -175,6 +175,29 @@ TEST_F(PipelineDatasetTest, MetadataStatisticsEqualComputedOnesForTheWholeDatase
   }
 }
 
+TEST_F(PipelineDatasetTest, TransformedStatisticsSeeDeltaActionsWithoutPaddedRows) {
+  const DataPipeline p = pipeline(
+      source_yaml() + "stats_source: compute_transformed\n" +
+      "transforms: [{type: DeltaActions}, {type: Normalize, modes: {action: mean_std}}]\n" + kCollator);
+  // delta_a[h] = a_{t+h} - s_t = 1000 + h for unpadded rows; column 0 over every window.
+  std::vector<double> v;
+  for (int64_t length : {5, 8, 6}) {
+    for (int64_t t = 0; t < length; ++t) {
+      for (int64_t h = 0; h < 4 && t + h < length; ++h) v.push_back(1000.0 + static_cast<double>(h));
+    }
+  }
+  const KeyStats& s = p.stats->get("default", "action");
+  double mean = 0;
+  for (double x : v) mean += x / static_cast<double>(v.size());
+  EXPECT_EQ(s.count, static_cast<int64_t>(v.size()));
+  EXPECT_NEAR(s.mean[0], mean, 1e-3);
+  EXPECT_NEAR(s.min[0], 1000.0, 1e-3);
+  EXPECT_NEAR(s.max[0], 1003.0, 1e-3);
+  EXPECT_FALSE(p.stats->has("default", "observation.state"));  // only what Normalize normalizes
+  FLUXVLA_EXPECT_THROW_WITH(pipeline(source_yaml() + "stats_source: compute_transformed\n" + kCollator),
+                            ConfigError, "compute_transformed needs a Normalize transform");
+}
+
 TEST_F(PipelineDatasetTest, ConfigErrorsNameTheKey) {
   const std::string typo = "dataset: {type: LeRobotDataset, root: " + root("a") +
                            ", delta_timestamps: {observation.stat: [0.0]}}\n";

@@ -2,7 +2,7 @@
 //
 //   data:
 //     dataset: {type: LeRobotDataset | ConcatDatasets | BalancedDatasets, ...}
-//     stats_source: metadata | compute | file   # where normalization statistics come from
+//     stats_source: metadata | compute | compute_transformed | file   # normalization statistics
 //     stats_path: ...                           # file: a stats.json written by a run / artifact
 //     transforms: [{type: ..., ...}, ...]       # the ordered pipeline (training and inference)
 //     collator: {type: DictCollator, ...}
@@ -28,7 +28,7 @@
 
 namespace fluxvla::data {
 
-enum class StatsSource { kMetadata, kCompute, kFile };
+enum class StatsSource { kMetadata, kCompute, kComputeTransformed, kFile };
 
 }  // namespace fluxvla::data
 
@@ -38,6 +38,7 @@ struct EnumTraits<data::StatsSource> {
   static std::vector<std::pair<data::StatsSource, std::string_view>> names() {
     return {{data::StatsSource::kMetadata, "metadata"},
             {data::StatsSource::kCompute, "compute"},
+            {data::StatsSource::kComputeTransformed, "compute_transformed"},
             {data::StatsSource::kFile, "file"}};
   }
 };
@@ -49,6 +50,7 @@ struct DataOptions {
   Component<SampleSource> dataset;
   StatsSource stats_source = StatsSource::kMetadata;
   std::string stats_path;
+  int64_t stats_max_samples = 0;
   ConfigValue transforms = ConfigValue::list({});
   Component<Collator> collator;
   LoaderOptions loader;
@@ -60,6 +62,8 @@ struct DataOptions {
         "Normalization statistics: metadata (the datasets' stored stats), compute (exact, from the data), "
         "file (stats_path).");
     v.field("stats_path", &stats_path, "stats.json for stats_source: file.");
+    v.field("stats_max_samples", &stats_max_samples,
+            "compute_transformed: evenly spaced samples to visit (0: all).");
     v.field("transforms", &transforms, "Ordered transform list, the same at training and inference time.");
     v.required("collator", &collator, "Batches transformed samples ({type: DictCollator, ...}).");
     v.field("loader", &loader, "Batch size, worker threads, prefetching, shuffling and the data seed.");

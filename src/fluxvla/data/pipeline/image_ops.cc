@@ -30,12 +30,14 @@ Shape with_size(const Array& like, int64_t h, int64_t w, int64_t c = 3) {
 
 inline uint8_t to_u8(double v) { return static_cast<uint8_t>(std::clamp(std::lround(v), 0L, 255L)); }
 
-// Sparse resampling matrix of one axis: for output i, weights over source [first, first + n).
+// Sparse resampling matrix of one axis: for output i, weights over source [first, first + count).
+// Computed exactly as PIL's precompute_coeffs (double arithmetic in the same order), so that the
+// fixed-point coefficients below are bit-identical to PIL's.
 struct AxisWeights {
   std::vector<int64_t> first;
   std::vector<int64_t> count;
   int64_t taps = 0;
-  std::vector<float> weights;  // out x taps
+  std::vector<double> weights;  // out x taps, normalized to sum 1
 };
 
 // PIL's filter functions (the box is half-open so adjacent pixels never both count fully).
@@ -52,45 +54,109 @@ AxisWeights axis_weights(int64_t in, int64_t out, Filter f) {
   AxisWeights w;
   const double scale = static_cast<double>(in) / static_cast<double>(out);
   const double widen = std::max(scale, 1.0);
+  const double inv_widen = 1.0 / widen;  // PIL multiplies by the reciprocal; keep it bit-identical
   const double support = (f == Filter::kBilinear ? 1.0 : 0.5) * widen;
   w.taps = static_cast<int64_t>(std::ceil(support)) * 2 + 1;
   w.first.resize(out);
   w.count.resize(out);
-  w.weights.assign(static_cast<size_t>(out * w.taps), 0.f);
+  w.weights.assign(static_cast<size_t>(out * w.taps), 0.0);
   for (int64_t i = 0; i < out; ++i) {
     const double center = (static_cast<double>(i) + 0.5) * scale;
-    if (f == Filter::kNearest) {
-      w.first[i] = std::min<int64_t>(static_cast<int64_t>(center), in - 1);
-      w.count[i] = 1;
-      w.weights[static_cast<size_t>(i * w.taps)] = 1.f;
-      continue;
-    }
     const int64_t lo = std::max<int64_t>(0, static_cast<int64_t>(center - support + 0.5));
     const int64_t hi = std::min<int64_t>(in, static_cast<int64_t>(center + support + 0.5));
+    double* k = w.weights.data() + i * w.taps;
     double total = 0;
-    std::vector<double> tmp;
     for (int64_t j = lo; j < hi; ++j) {
-      const double v = filter_value(f, (static_cast<double>(j) - center + 0.5) / widen);
-      tmp.push_back(v);
-      total += v;
+      k[j - lo] = filter_value(f, (static_cast<double>(j) - center + 0.5) * inv_widen);
+      total += k[j - lo];
+    }
+    if (total != 0.0) {
+      for (int64_t j = 0; j < hi - lo; ++j) k[j] /= total;
     }
     w.first[i] = lo;
     w.count[i] = hi - lo;
-    for (int64_t j = 0; j < hi - lo; ++j) {
-      w.weights[static_cast<size_t>(i * w.taps + j)] = static_cast<float>(total > 0 ? tmp[j] / total : 0.0);
-    }
   }
   return w;
 }
 
-void resize_frame(const uint8_t* src, int64_t ih, int64_t iw, uint8_t* dst, int64_t oh, int64_t ow,
-                  const AxisWeights& wx, const AxisWeights& wy, std::vector<float>& tmp) {
+// PIL's 8-bit path: coefficients in fixed point with 22 fractional bits, accumulation in int32
+// starting from one half (rounding), result shifted back and clamped; each pass rounds to uint8.
+constexpr int kPrecisionBits = 22;
+
+std::vector<int32_t> fixed_point(const AxisWeights& w) {
+  std::vector<int32_t> k(w.weights.size());
+  const double one = static_cast<double>(1 << kPrecisionBits);
+  for (size_t i = 0; i < k.size(); ++i) {
+    const double v = w.weights[i];
+    k[i] = static_cast<int32_t>(v < 0 ? -0.5 + v * one : 0.5 + v * one);
+  }
+  return k;
+}
+
+inline uint8_t clip_fixed(int32_t acc) {
+  return static_cast<uint8_t>(std::clamp<int32_t>(acc >> kPrecisionBits, 0, 255));  // arithmetic shift
+}
+
+// Bilinear: PIL's ImagingResample, bit for bit. Horizontal pass (only when the width changes)
+// over the source rows the vertical pass reads, rounded to uint8; then the vertical pass.
+void resize_frame_fixed(const uint8_t* src, int64_t ih, int64_t iw, uint8_t* dst, int64_t oh, int64_t ow,
+                        const AxisWeights& wx, const std::vector<int32_t>& kx, const AxisWeights& wy,
+                        const std::vector<int32_t>& ky, std::vector<uint8_t>& tmp) {
+  constexpr int32_t kHalf = 1 << (kPrecisionBits - 1);
+  const uint8_t* rows = src;  // rows [row0, row1) of a [.., ow, 3] image
+  int64_t row0 = 0;
+  if (ow != iw) {
+    row0 = oh != ih ? wy.first.front() : 0;
+    const int64_t row1 = oh != ih ? wy.first.back() + wy.count.back() : ih;
+    tmp.resize(static_cast<size_t>((row1 - row0) * ow * 3));
+    for (int64_t y = row0; y < row1; ++y) {
+      const uint8_t* row = src + y * iw * 3;
+      uint8_t* out = tmp.data() + (y - row0) * ow * 3;
+      for (int64_t x = 0; x < ow; ++x) {
+        const int32_t* k = kx.data() + x * wx.taps;
+        const uint8_t* p = row + wx.first[x] * 3;
+        int32_t r = kHalf, g = kHalf, b = kHalf;
+        for (int64_t j = 0; j < wx.count[x]; ++j) {
+          r += p[3 * j] * k[j];
+          g += p[3 * j + 1] * k[j];
+          b += p[3 * j + 2] * k[j];
+        }
+        out[3 * x] = clip_fixed(r);
+        out[3 * x + 1] = clip_fixed(g);
+        out[3 * x + 2] = clip_fixed(b);
+      }
+    }
+    rows = tmp.data();
+  }
+  if (oh == ih) {
+    std::memcpy(dst, rows, static_cast<size_t>(oh * ow * 3));
+    return;
+  }
+  std::vector<int32_t> acc(static_cast<size_t>(ow * 3));
+  for (int64_t y = 0; y < oh; ++y) {
+    std::fill(acc.begin(), acc.end(), kHalf);
+    const int32_t* k = ky.data() + y * wy.taps;
+    for (int64_t j = 0; j < wy.count[y]; ++j) {
+      const uint8_t* row = rows + (wy.first[y] + j - row0) * ow * 3;
+      const int32_t kj = k[j];
+      for (int64_t i = 0; i < ow * 3; ++i) acc[i] += row[i] * kj;
+    }
+    uint8_t* out = dst + y * ow * 3;
+    for (int64_t i = 0; i < ow * 3; ++i) out[i] = clip_fixed(acc[i]);
+  }
+}
+
+// Area: the same weights in float with one rounding at the end, so integer factors give the exact
+// block mean (PIL's BOX rounds its horizontal intermediate too and can be 1 level off it).
+void resize_frame_float(const uint8_t* src, int64_t ih, int64_t iw, uint8_t* dst, int64_t oh, int64_t ow,
+                        const AxisWeights& wx, const std::vector<float>& kx, const AxisWeights& wy,
+                        const std::vector<float>& ky, std::vector<float>& tmp) {
   tmp.assign(static_cast<size_t>(ih * ow * 3), 0.f);
   for (int64_t y = 0; y < ih; ++y) {
     const uint8_t* row = src + y * iw * 3;
     float* out = tmp.data() + y * ow * 3;
     for (int64_t x = 0; x < ow; ++x) {
-      const float* w = wx.weights.data() + x * wx.taps;
+      const float* w = kx.data() + x * wx.taps;
       const uint8_t* p = row + wx.first[x] * 3;
       float r = 0, g = 0, b = 0;
       for (int64_t k = 0; k < wx.count[x]; ++k) {
@@ -106,7 +172,7 @@ void resize_frame(const uint8_t* src, int64_t ih, int64_t iw, uint8_t* dst, int6
   std::vector<float> acc(static_cast<size_t>(ow * 3));
   for (int64_t y = 0; y < oh; ++y) {
     std::fill(acc.begin(), acc.end(), 0.f);
-    const float* w = wy.weights.data() + y * wy.taps;
+    const float* w = ky.data() + y * wy.taps;
     for (int64_t k = 0; k < wy.count[y]; ++k) {
       const float* row = tmp.data() + (wy.first[y] + k) * ow * 3;
       const float wk = w[k];
@@ -114,6 +180,25 @@ void resize_frame(const uint8_t* src, int64_t ih, int64_t iw, uint8_t* dst, int6
     }
     uint8_t* out = dst + y * ow * 3;
     for (int64_t i = 0; i < ow * 3; ++i) out[i] = static_cast<uint8_t>(std::clamp(acc[i] + 0.5f, 0.f, 255.f));
+  }
+}
+
+// Nearest: PIL's ImagingScaleAffine: source index floor(c) with c = s / 2 advanced by s = in / out
+// per pixel (accumulated, as PIL does, so ties land on the same side).
+std::vector<int64_t> nearest_index(int64_t in, int64_t out) {
+  std::vector<int64_t> idx(static_cast<size_t>(out));
+  const double step = static_cast<double>(in) / static_cast<double>(out);
+  double c = step * 0.5;
+  for (int64_t i = 0; i < out; ++i, c += step) idx[i] = std::min<int64_t>(static_cast<int64_t>(c), in - 1);
+  return idx;
+}
+
+void resize_frame_nearest(const uint8_t* src, int64_t iw, uint8_t* dst, int64_t oh, int64_t ow,
+                          const std::vector<int64_t>& xs, const std::vector<int64_t>& ys) {
+  for (int64_t y = 0; y < oh; ++y) {
+    const uint8_t* row = src + ys[y] * iw * 3;
+    uint8_t* out = dst + y * ow * 3;
+    for (int64_t x = 0; x < ow; ++x) std::memcpy(out + 3 * x, row + xs[x] * 3, 3);
   }
 }
 
@@ -140,15 +225,32 @@ Array resize(const Array& images, int64_t height, int64_t width, Filter filter) 
     throw InvalidArgument(fmt::format("resize: bad size [{}, {}]", height, width));
   const Geometry g = geometry(images);
   if (g.height == height && g.width == width) return images;
-  const AxisWeights wx = axis_weights(g.width, width, filter);
-  const AxisWeights wy = axis_weights(g.height, height, filter);
   Array out = Array::zeros(DType::kUInt8, with_size(images, height, width));
-  std::vector<float> tmp;
   const auto* src = static_cast<const uint8_t*>(images.raw());
   auto* dst = static_cast<uint8_t*>(out.raw_mutable());
+  const int64_t in_frame = g.height * g.width * 3, out_frame = height * width * 3;
+  if (filter == Filter::kNearest) {
+    const std::vector<int64_t> xs = nearest_index(g.width, width), ys = nearest_index(g.height, height);
+    for (int64_t t = 0; t < g.frames; ++t)
+      resize_frame_nearest(src + t * in_frame, g.width, dst + t * out_frame, height, width, xs, ys);
+    return out;
+  }
+  const AxisWeights wx = axis_weights(g.width, width, filter);
+  const AxisWeights wy = axis_weights(g.height, height, filter);
+  if (filter == Filter::kBilinear) {
+    const std::vector<int32_t> kx = fixed_point(wx), ky = fixed_point(wy);
+    std::vector<uint8_t> tmp;
+    for (int64_t t = 0; t < g.frames; ++t) {
+      resize_frame_fixed(src + t * in_frame, g.height, g.width, dst + t * out_frame, height, width, wx, kx,
+                         wy, ky, tmp);
+    }
+    return out;
+  }
+  const std::vector<float> kx(wx.weights.begin(), wx.weights.end()), ky(wy.weights.begin(), wy.weights.end());
+  std::vector<float> tmp;
   for (int64_t t = 0; t < g.frames; ++t) {
-    resize_frame(src + t * g.height * g.width * 3, g.height, g.width, dst + t * height * width * 3, height,
-                 width, wx, wy, tmp);
+    resize_frame_float(src + t * in_frame, g.height, g.width, dst + t * out_frame, height, width, wx, kx, wy,
+                       ky, tmp);
   }
   return out;
 }
