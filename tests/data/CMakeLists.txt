@@ -20,3 +20,7 @@ fluxvla_project_target(tokenizer_tool)
 foreach(name pipeline_core pipeline_dataset)
   fluxvla_add_test(data_${name}_test SOURCES pipeline/${name}_test.cc LIBS fluxvla::data LABELS data)
 endforeach()
+# Tool tests/interop/test_image_ops.py drives (image kernels vs Pillow and numpy).
+add_executable(image_op_tool tools/image_op_tool.cc)
+target_link_libraries(image_op_tool PRIVATE fluxvla::data)
+fluxvla_project_target(image_op_tool)
