@@ -11,7 +11,7 @@ fluxvla_project_target(lerobot_write_tool)
 foreach(name action_bins byte_level_bpe pretokenizer sentencepiece_tokenizer unicode)
   fluxvla_add_test(data_tokenizers_${name}_test SOURCES tokenizers/${name}_test.cc LIBS fluxvla::data LABELS data)
 endforeach()
-target_link_libraries(data_tokenizers_sentencepiece_tokenizer_test PRIVATE sentencepiece_train)  # trains test models
+target_link_libraries(data_tokenizers_sentencepiece_tokenizer_test PRIVATE sentencepiece_train sentencepiece)  # trains test models (no libtorch here)
 add_executable(tokenizer_tool tools/tokenizer_tool.cc)
 target_link_libraries(tokenizer_tool PRIVATE fluxvla::data)
 fluxvla_project_target(tokenizer_tool)

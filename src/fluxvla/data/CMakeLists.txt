@@ -33,4 +33,14 @@ fluxvla_add_library(data
     tokenizers/tokenizers.cc
     tokenizers/unicode.cc
   PUBLIC_LIBS fluxvla::io
-  PRIVATE_LIBS sentencepiece)  # Debian libsentencepiece-dev (tokenizers/sentencepiece_tokenizer.cc)
+  PRIVATE_LIBS ${CMAKE_DL_LIBS})
+
+# SentencePiece behind a dlopen'ed C shim (tokenizers/sentencepiece_shim.cc says why): never
+# link libsentencepiece into a binary that also loads libprotobuf (libtorch does).
+add_library(fluxvla_sentencepiece SHARED tokenizers/sentencepiece_shim.cc)
+target_link_libraries(fluxvla_sentencepiece PRIVATE sentencepiece)  # Debian libsentencepiece-dev
+set_target_properties(fluxvla_sentencepiece PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib
+                                                       CXX_VISIBILITY_PRESET hidden)
+add_dependencies(fluxvla_data fluxvla_sentencepiece)
+target_compile_definitions(fluxvla_data PRIVATE
+  FLUXVLA_SENTENCEPIECE_SHIM_PATH="$<TARGET_FILE:fluxvla_sentencepiece>")
