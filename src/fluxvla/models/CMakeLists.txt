@@ -1,0 +1,17 @@
+# fluxvla::models — building blocks (norms, attention, rotary, KV cache, transformer blocks,
+# vision encoders), weight import/export. The only layer below train that includes libtorch.
+# Each source here includes <torch/torch.h> (~12-18 s per unit on 2 cores, stack_notes.md), so the
+# blocks are grouped into few units; headers stay one concept each.
+fluxvla_add_library(models
+  SOURCES
+    blocks_transformer.cc
+    blocks_vision.cc
+    weights.cc
+  PUBLIC_LIBS fluxvla::io)
+# Not fluxvla::data (yet): Debian's libsentencepiece.so.0 (linked by data) bundles and exports its
+# own protobuf-lite, which interposes on libtorch's libprotobuf.so.32; an executable that needs
+# both crashes in libprotobuf's static initializers before main (docs/models.md, "Gaps").
+fluxvla_use_torch(fluxvla_models)
+
+# The VLA contract and the policy families (each family one unit).
+target_sources(fluxvla_models PRIVATE vla.cc policies/mlp_policy.cc)
