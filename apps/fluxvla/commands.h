@@ -8,9 +8,14 @@ namespace fluxvla::app {
 
 void add_config_command(CLI::App* app);
 void add_data_command(CLI::App* app);
+void add_datagen_command(CLI::App* app);
 void add_dataset_command(CLI::App* app);
 void add_registry_command(CLI::App* app);
 void add_io_command(CLI::App* app);
 void add_postprocess_command(CLI::App* app);
+// libtorch layers (FLUXVLA_WITH_TORCH): commands_train.cc
+void add_train_command(CLI::App* app);
+void add_eval_command(CLI::App* app);
+void add_artifact_command(CLI::App* app);
 
 }  // namespace fluxvla::app

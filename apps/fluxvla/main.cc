@@ -26,10 +26,16 @@ int main(int argc, char** argv) {
   version->callback([] { std::printf("%s\n", fluxvla::engine_version_long().c_str()); });
   fluxvla::app::add_config_command(&app);
   fluxvla::app::add_data_command(&app);
+  fluxvla::app::add_datagen_command(&app);
   fluxvla::app::add_dataset_command(&app);
   fluxvla::app::add_registry_command(&app);
   fluxvla::app::add_io_command(&app);
   fluxvla::app::add_postprocess_command(&app);
+#ifdef FLUXVLA_WITH_TORCH
+  fluxvla::app::add_train_command(&app);
+  fluxvla::app::add_eval_command(&app);
+  fluxvla::app::add_artifact_command(&app);
+#endif
 
   try {
     app.parse(argc, argv);

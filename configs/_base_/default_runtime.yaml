@@ -4,7 +4,7 @@ run:
   name: ${experiment}
   root: runs
 train:
-  type: SingleProcessTrainRunner
+  type: Trainer          # single process, or data-parallel with --nproc N
   seed: ${seed}
   log_every_steps: 10
   checkpoint:

@@ -46,6 +46,13 @@ void TransformPipeline::apply(Sample& sample, uint64_t seed, int64_t epoch, int6
   }
 }
 
+const Tokenizer* TransformPipeline::tokenizer() const {
+  for (const auto& t : transforms_) {
+    if (const Tokenizer* tok = t->tokenizer()) return tok;
+  }
+  return nullptr;
+}
+
 void TransformPipeline::invert(Sample& output, const Sample& raw) const {
   for (size_t k = transforms_.size(); k-- > 0;) {
     try {

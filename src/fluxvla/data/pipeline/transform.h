@@ -34,6 +34,8 @@
 
 namespace fluxvla::data {
 
+class Tokenizer;
+
 struct TransformContext {
   Rng rng;
   bool training = true;
@@ -55,6 +57,8 @@ class Transform {
     (void)output;
     (void)raw;
   }
+  // The tokenizer a transform holds (Tokenize), for the model's vocabulary size; else null.
+  virtual const Tokenizer* tokenizer() const { return nullptr; }
 };
 
 // The normalization group of a sample: its `source`, or "default".
@@ -75,6 +79,8 @@ class TransformPipeline {
   // The resolved list (every option filled in), for the run's resolved config.
   const ConfigValue& resolved() const { return resolved_; }
   const Transform& at(size_t i) const { return *transforms_.at(i); }
+  // The first transform's tokenizer (see Transform::tokenizer), or null.
+  const Tokenizer* tokenizer() const;
 
  private:
   std::vector<std::shared_ptr<const Transform>> transforms_;

@@ -150,7 +150,7 @@ class Tokenize final : public Transform {
     sample.set("lang.tokens", Array::from_vector(ids, {o_.max_length}));
     sample.set("lang.mask", Array::from_bools(mask, {o_.max_length}));
   }
-  const Tokenizer& tokenizer() const { return *tokenizer_; }
+  const Tokenizer* tokenizer() const override { return tokenizer_.get(); }
 
  private:
   Options o_;

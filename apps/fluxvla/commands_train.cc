@@ -1,0 +1,261 @@
+// `fluxvla train`, `fluxvla eval`, `fluxvla artifact export|inspect` (issue 7; docs/train.md).
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+
+#include <fmt/format.h>
+
+#include "commands.h"
+#include "fluxvla/core/config_io.h"
+#include "fluxvla/core/config_loader.h"
+#include "fluxvla/core/error.h"
+#include "fluxvla/eval/evaluator.h"
+#include "fluxvla/train/artifact.h"
+#include "fluxvla/train/trainer.h"
+#include "modules.h"
+
+extern char** environ;
+
+namespace fluxvla::app {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string self_exe() {
+  std::error_code ec;
+  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) throw IoError("cannot locate the fluxvla executable (/proc/self/exe)");
+  return p.string();
+}
+
+// Runs argv with extra environment entries; returns the pid.
+pid_t spawn(const std::vector<std::string>& argv, const std::vector<std::string>& extra_env) {
+  std::vector<std::string> env_strings;
+  for (char** e = environ; *e != nullptr; ++e) env_strings.emplace_back(*e);
+  env_strings.insert(env_strings.end(), extra_env.begin(), extra_env.end());
+  std::vector<char*> args, envp;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  for (const auto& e : env_strings) envp.push_back(const_cast<char*>(e.c_str()));
+  envp.push_back(nullptr);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, argv[0].c_str(), nullptr, nullptr, args.data(), envp.data());
+  if (rc != 0) throw IoError(fmt::format("cannot start {}: {}", argv[0], std::strerror(rc)));
+  return pid;
+}
+
+int wait_exit_code(pid_t pid) {
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) return 1;
+  }
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  return 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+}
+
+struct TrainArgs {
+  std::string config;
+  std::vector<std::string> overrides;
+  std::string resume;
+  std::string run_dir;
+  int nproc = 1;
+  bool no_eval = false;
+};
+
+std::vector<std::string> eval_argv(const fs::path& artifact, const TrainArgs& a) {
+  std::vector<std::string> argv = {self_exe(), "eval", artifact.string(), "--config", a.config};
+  for (const auto& o : a.overrides) argv.insert(argv.end(), {"--set", o});
+  return argv;
+}
+
+int run_eval_process(const fs::path& artifact, const TrainArgs& a) {
+  std::fprintf(stderr, "eval-after-train: running `fluxvla eval %s` in a fresh process\n",
+               artifact.string().c_str());
+  return wait_exit_code(spawn(eval_argv(artifact, a), {}));
+}
+
+// `--nproc N`: N local ranks of this same command, torchrun-style environment, a FileStore.
+int launch_local_ranks(const TrainArgs& a, const std::vector<std::string>& child_args) {
+  const fs::path tmp = fs::temp_directory_path() / fmt::format("fluxvla-train-{}", ::getpid());
+  fs::create_directories(tmp);
+  const fs::path store = tmp / "store";
+  const fs::path result = tmp / "result";
+  std::vector<pid_t> pids;
+  for (int r = 0; r < a.nproc; ++r) {
+    pids.push_back(spawn(
+        child_args,
+        {fmt::format("RANK={}", r), fmt::format("LOCAL_RANK={}", r), fmt::format("WORLD_SIZE={}", a.nproc),
+         "FLUXVLA_STORE_FILE=" + store.string(), "FLUXVLA_RESULT_FILE=" + result.string()}));
+  }
+  int failed_rank = -1, failed_code = 0;
+  std::vector<bool> done(pids.size(), false);
+  for (size_t finished = 0; finished < pids.size(); ++finished) {
+    int status = 0;
+    const pid_t pid = ::wait(&status);
+    if (pid < 0) break;
+    const auto it = std::find(pids.begin(), pids.end(), pid);
+    if (it == pids.end()) continue;
+    const int rank = static_cast<int>(it - pids.begin());
+    done[rank] = true;
+    const int code =
+        WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+    if (code != 0 && failed_rank < 0) {
+      failed_rank = rank, failed_code = code;
+      for (size_t r = 0; r < pids.size(); ++r) {
+        if (!done[r]) ::kill(pids[r], SIGTERM);  // one rank failed: end the job
+      }
+    }
+  }
+  std::string run_dir;
+  std::ifstream(result) >> run_dir;
+  std::error_code ec;
+  fs::remove_all(tmp, ec);
+  if (failed_rank >= 0) {
+    std::fprintf(stderr,
+                 "fluxvla train: rank %d failed (exit code %d); the other ranks were stopped. Its error is "
+                 "above.\n",
+                 failed_rank, failed_code);
+    return failed_code;
+  }
+  if (!a.no_eval && !run_dir.empty()) {
+    const ConfigValue cfg = load_yaml_file((fs::path(run_dir) / "config.resolved.yaml").string());
+    const ConfigValue* t = cfg.find("train");
+    const ConfigValue* e = t ? t->find("eval_after_train") : nullptr;
+    if (e && e->is_bool() && e->as_bool()) return run_eval_process(fs::path(run_dir) / "artifact", a);
+  }
+  return 0;
+}
+
+}  // namespace
+
+void add_train_command(CLI::App* app) {
+  auto a = std::make_shared<TrainArgs>();
+  auto* train = app->add_subcommand(
+      "train",
+      "Train the experiment CONFIG: writes runs/<name>/ (configs, stats.json, metrics.jsonl, TensorBoard "
+      "events,\n"
+      "checkpoints/, artifact/), then, if train.eval_after_train, runs `fluxvla eval` on the artifact in a\n"
+      "fresh process. --nproc N trains data-parallel on N local processes (c10d Gloo); multi-node: set\n"
+      "RANK, WORLD_SIZE, LOCAL_RANK, MASTER_ADDR, MASTER_PORT yourself, as torchrun does.");
+  train->add_option("config", a->config, "Experiment config (YAML)")->required()->check(CLI::ExistingFile);
+  train->add_option("--set", a->overrides, "Override a config value: path=value (repeatable).")->take_all();
+  train->add_option("--resume", a->resume, "Continue the run in this directory from its latest checkpoint.");
+  train->add_option("--run-dir", a->run_dir, "Run directory (default: run.root / run.name from the config).");
+  train->add_option("--nproc", a->nproc, "Local data-parallel processes.")->check(CLI::Range(1, 64));
+  train->add_flag("--no-eval", a->no_eval, "Skip eval-after-train.");
+  train->callback([a] {
+    if (a->nproc > 1 && std::getenv("WORLD_SIZE") == nullptr) {
+      std::vector<std::string> child = {self_exe(), "train", a->config, "--no-eval"};
+      for (const auto& o : a->overrides) child.insert(child.end(), {"--set", o});
+      if (!a->resume.empty()) child.insert(child.end(), {"--resume", a->resume});
+      if (!a->run_dir.empty()) child.insert(child.end(), {"--run-dir", a->run_dir});
+      const int code = launch_local_ranks(*a, child);
+      if (code != 0) std::exit(code);
+      return;
+    }
+    Registry registry;
+    register_all_modules(&registry);
+    train::TrainRequest request;
+    request.config_path = a->config;
+    request.overrides = a->overrides;
+    if (!a->resume.empty()) request.resume_dir = a->resume;
+    if (!a->run_dir.empty()) request.run_dir = a->run_dir;
+    const train::TrainResult result = train::run_training(registry, request);
+    if (const char* file = std::getenv("FLUXVLA_RESULT_FILE");
+        file != nullptr && !result.artifact_dir.empty()) {
+      std::ofstream(file) << result.run_dir.string() << "\n";
+    }
+    if (result.artifact_dir.empty()) return;  // ranks > 0
+    std::printf("trained %lld steps, last loss %.6g\nrun: %s\nartifact: %s\n",
+                static_cast<long long>(result.steps), result.last_loss, result.run_dir.c_str(),
+                result.artifact_dir.c_str());
+    std::fflush(stdout);
+    if (result.eval_after_train && !a->no_eval) {
+      const int code = run_eval_process(result.artifact_dir, *a);
+      if (code != 0) std::exit(code);
+    }
+  });
+}
+
+void add_eval_command(CLI::App* app) {
+  struct EvalArgs {
+    std::string artifact, config, out;
+    std::vector<std::string> overrides;
+  };
+  auto a = std::make_shared<EvalArgs>();
+  auto* eval = app->add_subcommand(
+      "eval",
+      "Evaluate an exported artifact with the `eval` section of --config (default: the artifact's own\n"
+      "config). Results: <run>/eval/<checkpoint>/summary.json (or --out).");
+  eval->add_option("artifact", a->artifact, "Artifact folder (runs/<name>/artifact)")->required();
+  eval->add_option("--config", a->config, "Config whose `eval` section to run")->check(CLI::ExistingFile);
+  eval->add_option("--set", a->overrides, "Override a value of --config: path=value (repeatable).")
+      ->take_all();
+  eval->add_option("--out", a->out, "Output folder (default: <artifact>/../eval/<checkpoint>).");
+  eval->callback([a] {
+    Registry registry;
+    register_all_modules(&registry);
+    train::Policy policy = train::load_policy(registry, a->artifact);
+    ConfigValue eval_cfg;
+    if (!a->config.empty()) {
+      ConfigLoadOptions o;
+      o.overrides = a->overrides;
+      const ConfigValue root = load_config(a->config, o);
+      if (const ConfigValue* e = root.find("eval")) eval_cfg = *e;
+    } else if (const ConfigValue* e = policy.config.find("eval")) {
+      eval_cfg = *e;
+    }
+    if (eval_cfg.is_null())
+      throw ConfigError("eval: no `eval` section ({type: OfflineActionError, ...}) to run");
+    std::unique_ptr<eval::Evaluator> evaluator = registry.build<eval::Evaluator>(eval_cfg, "eval");
+    const fs::path out = !a->out.empty()
+                             ? fs::path(a->out)
+                             : fs::path(a->artifact).parent_path() / "eval" /
+                                   policy.manifest.info.value("checkpoint", std::string("artifact"));
+    const nlohmann::ordered_json summary = evaluator->evaluate(registry, policy, out);
+    std::printf("%s\nwrote %s\n", summary.dump(2).c_str(), (out / "summary.json").c_str());
+  });
+}
+
+void add_artifact_command(CLI::App* app) {
+  auto* artifact = app->add_subcommand("artifact", "Export or inspect self-contained policy artifacts.");
+  artifact->require_subcommand(1);
+  auto run_dir = std::make_shared<std::string>();
+  auto checkpoint = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto* exp = artifact->add_subcommand(
+      "export",
+      "Write RUN_DIR/artifact from the latest (or --checkpoint) checkpoint: weights, resolved config,\n"
+      "statistics, tokenizer files, manifest.json with SHA-256 of every file.");
+  exp->add_option("run_dir", *run_dir, "Run directory")->required()->check(CLI::ExistingDirectory);
+  exp->add_option("--checkpoint", *checkpoint, "Checkpoint folder (default: checkpoints/latest)");
+  exp->add_option("--out", *out, "Artifact folder (default: RUN_DIR/artifact)");
+  exp->callback([run_dir, checkpoint, out] {
+    const fs::path dest = train::export_artifact(
+        *run_dir, checkpoint->empty() ? std::nullopt : std::optional<fs::path>(*checkpoint),
+        out->empty() ? std::nullopt : std::optional<fs::path>(*out));
+    std::printf("wrote %s\n", dest.c_str());
+  });
+  auto path = std::make_shared<std::string>();
+  auto* inspect =
+      artifact->add_subcommand("inspect", "Verify an artifact's files against its manifest and print it.");
+  inspect->add_option("path", *path, "Artifact folder")->required();
+  inspect->callback([path] {
+    const train::ArtifactManifest m = train::verify_artifact(*path);
+    std::printf("artifact %s: verified (%zu files)\nformat: %s\nengine: %s\nmodel: %s\ninfo: %s\nfiles:\n",
+                path->c_str(), m.files.size(), m.format.c_str(), m.engine_version.c_str(),
+                m.model_type.c_str(), m.info.dump(2).c_str());
+    for (const auto& [rel, f] : m.files) {
+      std::printf("  %-40s %10lld B  sha256 %s\n", rel.c_str(), static_cast<long long>(f.bytes),
+                  f.sha256.c_str());
+    }
+  });
+}
+
+}  // namespace fluxvla::app
