@@ -14,7 +14,10 @@
 #include "fluxvla/core/config_io.h"
 #include "fluxvla/core/config_loader.h"
 #include "fluxvla/core/error.h"
+#include "fluxvla/data/lerobot/dataset.h"
+#include "fluxvla/data/pipeline/data_config.h"
 #include "fluxvla/eval/evaluator.h"
+#include "fluxvla/models/tensor_convert.h"
 #include "fluxvla/train/artifact.h"
 #include "fluxvla/train/trainer.h"
 #include "modules.h"
@@ -242,6 +245,48 @@ void add_artifact_command(CLI::App* app) {
         out->empty() ? std::nullopt : std::optional<fs::path>(*out));
     std::printf("wrote %s\n", dest.c_str());
   });
+  struct PredictArgs {
+    std::string artifact, dataset;
+    int64_t episode = 0, frame = 0;
+  };
+  auto pa = std::make_shared<PredictArgs>();
+  auto* predict = artifact->add_subcommand(
+      "predict",
+      "The inference path on recorded frames: rebuild the policy from the artifact alone, feed frames 0..FRAME\n"
+      "of EPISODE of a LeRobot dataset as live observations (OnlineAdapter: the artifact's windows and\n"
+      "transforms), predict at FRAME and print the robot-space action chunk as JSON.");
+  predict->add_option("artifact", pa->artifact, "Artifact folder")->required();
+  predict->add_option("--dataset", pa->dataset, "LeRobot dataset root")->required();
+  predict->add_option("--episode", pa->episode, "Episode index")->capture_default_str();
+  predict->add_option("--frame", pa->frame, "Frame to predict at")->capture_default_str();
+  predict->callback([pa] {
+    Registry registry;
+    register_all_modules(&registry);
+    train::Policy policy = train::load_policy(registry, pa->artifact);
+    auto dataset = data::lerobot::LeRobotDataset::open(pa->dataset);
+    const ConfigValue* data_cfg = policy.config.find("data");
+    auto adapter = data::build_online_adapter(registry, *data_cfg, policy.stats, dataset->info().fps);
+    const data::DataOptions options = parse_options<data::DataOptions>(*data_cfg, "data", ParseContext{&registry});
+    const std::unique_ptr<data::Collator> collator = registry.build(options.collator);
+    std::vector<std::string> keys = {"task"};
+    for (const auto& f : dataset->info().features) {
+      if (f.key != "action" && !data::lerobot::is_default_feature(f.key)) keys.push_back(f.key);
+    }
+    Sample model_input;
+    for (int64_t f = 0; f <= pa->frame; ++f) model_input = adapter->prepare(dataset->frame(pa->episode, f, keys));
+    const torch::NoGradGuard no_grad;
+    const torch::Tensor pred =
+        policy.model->predict_action(models::batch_from_sample(collator->collate({model_input})), {});
+    const Array robot = adapter->postprocess(models::array_from_tensor(pred[0]));
+    nlohmann::json rows = nlohmann::json::array();
+    for (int64_t h = 0; h < robot.dim(0); ++h) {
+      nlohmann::json row = nlohmann::json::array();
+      for (int64_t d = 0; d < robot.dim(1); ++d) row.push_back(robot.at<float>({h, d}));
+      rows.push_back(row);
+    }
+    std::printf("%s\n", nlohmann::json({{"episode", pa->episode}, {"frame", pa->frame}, {"action", rows}}).dump().c_str());
+  });
+
   auto path = std::make_shared<std::string>();
   auto* inspect =
       artifact->add_subcommand("inspect", "Verify an artifact's files against its manifest and print it.");
