@@ -204,6 +204,7 @@ void add_eval_command(CLI::App* app) {
   eval->callback([a] {
     Registry registry;
     register_all_modules(&registry);
+    models::set_compute_threads(1);
     train::Policy policy = train::load_policy(registry, a->artifact);
     ConfigValue eval_cfg;
     if (!a->config.empty()) {

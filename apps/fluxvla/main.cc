@@ -1,5 +1,7 @@
 // fluxvla: the engine's command-line entry point. Catches errors at this boundary and prints
 // them with their context chain; exit codes: 0 ok, 1 error, 2 usage.
+#include <malloc.h>
+
 #include <cstdio>
 
 #include <CLI/CLI.hpp>
@@ -10,6 +12,12 @@
 #include "fluxvla/core/version.h"
 
 int main(int argc, char** argv) {
+  // Sample buffers (decoded frames, float images, batches) of ~0.1-1 MB are allocated and freed
+  // for every sample. glibc serves them with fresh mmaps and trims freed heap back to the kernel,
+  // so each sample paid its page faults again (~30% of the pipeline benchmark's time,
+  // docs/data_pipeline.md). Keep them on the heap and keep freed memory in the process.
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   CLI::App app{
       "FluxVLA Engine: configuration-driven vision-language-action policies, from LeRobot datasets\n"
       "to training, evaluation and real-time deployment.\n"

@@ -74,7 +74,7 @@ int64_t shape_numel(const Shape& shape) {
 
 Array::Array() : shape_{0} {}
 
-Array Array::zeros(DType dtype, Shape shape) {
+Array Array::uninitialized(DType dtype, Shape shape) {
   Array out;
   out.dtype_ = dtype;
   out.numel_ = shape_numel(shape);
@@ -83,9 +83,15 @@ Array Array::zeros(DType dtype, Shape shape) {
   const size_t rounded = ((bytes + kAlignment - 1) / kAlignment) * kAlignment;
   void* p = std::aligned_alloc(kAlignment, rounded == 0 ? kAlignment : rounded);
   if (p == nullptr) throw Error(fmt::format("out of memory allocating {} bytes for an array", bytes));
-  std::memset(p, 0, rounded == 0 ? kAlignment : rounded);
   out.holder_ = std::shared_ptr<const void>(p, AlignedFree());
   out.data_ = p;
+  return out;
+}
+
+Array Array::zeros(DType dtype, Shape shape) {
+  Array out = uninitialized(dtype, std::move(shape));
+  const size_t bytes = out.nbytes();
+  std::memset(out.data_, 0, bytes == 0 ? 1 : bytes);
   return out;
 }
 

@@ -37,6 +37,9 @@ class Array {
 
   // Owning, zero-filled.
   static Array zeros(DType dtype, Shape shape);
+  // Owning, contents unspecified: for kernels that write every element (saves the zero fill,
+  // which costs as much as the kernel for large images).
+  static Array uninitialized(DType dtype, Shape shape);
   // Borrowing `data` (at least numel * dtype_size bytes). `keepalive` is held for the lifetime of
   // every Array viewing the bytes. The caller guarantees the buffer stays valid otherwise.
   static Array borrow(void* data, DType dtype, Shape shape, std::shared_ptr<const void> keepalive = nullptr);

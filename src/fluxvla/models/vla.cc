@@ -1,5 +1,7 @@
 #include "fluxvla/models/vla.h"
 
+#include <dlfcn.h>
+
 #include <set>
 
 #include <fmt/format.h>
@@ -161,6 +163,14 @@ torch::Tensor masked_action_mean(const torch::Tensor& elementwise, const Batch& 
   }
   const torch::Tensor count = mask.sum({1, 2}).clamp_min(1.0);
   return (elementwise * mask).sum({1, 2}) / count;
+}
+
+bool set_compute_threads(int threads) {
+  torch::set_num_threads(threads);
+  using SetThreads = void (*)(int);
+  auto* openblas = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  if (openblas != nullptr) openblas(threads);
+  return openblas != nullptr;
 }
 
 void register_models(Registry& registry) {

@@ -118,6 +118,11 @@ torch::Tensor weighted_sample_mean(const torch::Tensor& per_sample, const Batch&
 // are excluded. Returns [B].
 torch::Tensor masked_action_mean(const torch::Tensor& elementwise, const Batch& batch);
 
+// torch intra-op threads AND the OpenBLAS pool libtorch's matmuls run on: torch::set_num_threads
+// alone leaves OpenBLAS's own threads spinning (sched_yield) beside the training thread, which
+// halved training throughput on 2 cores (docs/train.md). Returns whether OpenBLAS was found.
+bool set_compute_threads(int threads);
+
 void register_models(Registry& registry);
 
 }  // namespace fluxvla::models

@@ -152,7 +152,7 @@ TrainResult run_training(const Registry& registry, const TrainRequest& request) 
                     run_dir.string(), run_dir.string()));
   }
 
-  torch::set_num_threads(static_cast<int>(options.threads.intra_op));
+  const bool openblas = models::set_compute_threads(static_cast<int>(options.threads.intra_op));
   torch::manual_seed(options.seed);
 
   // Data (this rank's shard), statistics, model dimensions from a first batch.
@@ -201,6 +201,11 @@ TrainResult run_training(const Registry& registry, const TrainRequest& request) 
   train_resolved.set("optimizer", optimizer_cfg);
   train_resolved.set("scheduler", scheduler_cfg);
   resolved.set("train", train_resolved);
+  // The thread policy as it took effect (train.threads holds the request).
+  resolved.set("runtime_threads", ConfigValue::map({{"torch_intra_op", ConfigValue::integer(torch::get_num_threads())},
+                                                    {"openblas_limited", ConfigValue::boolean(openblas)},
+                                                    {"loader_workers", ConfigValue::integer(pipeline.options.loader.num_workers)},
+                                                    {"world_size", ConfigValue::integer(dist.world_size())}}));
   if (lead) {
     fs::create_directories(run_dir);
     if (!resume_from) write_text_atomically(run_dir / "config.yaml", read_text(request.config_path));

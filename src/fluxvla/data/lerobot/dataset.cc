@@ -64,7 +64,8 @@ std::vector<std::string> LeRobotDataset::resolve_keys(const std::vector<std::str
 }
 
 const LeRobotDataset::EpisodeTable& LeRobotDataset::table(const Episode& episode,
-                                                          const std::vector<std::string>& keys) {
+                                                          const std::vector<std::string>& requested) {
+  std::vector<std::string> keys = requested;
   for (auto it = tables_.begin(); it != tables_.end(); ++it) {
     if (it->first != episode.episode_index) continue;
     bool complete = true;
@@ -78,6 +79,11 @@ const LeRobotDataset::EpisodeTable& LeRobotDataset::table(const Episode& episode
       tables_.splice(tables_.begin(), tables_, it);
       return *tables_.front().second;
     }
+    // Re-read with the union of the cached and the requested columns, so callers that ask for
+    // columns one at a time (a source's windows) read the file once per new column, not once
+    // per call.
+    for (const auto& [k, _] : it->second->columns) keys.push_back(k);
+    for (const auto& [k, _] : it->second->images) keys.push_back(k);
     tables_.erase(it);
     break;
   }
@@ -240,7 +246,7 @@ Sample LeRobotDataset::frames(int64_t episode_index, std::span<const int64_t> fr
         const Array img = io::decode_png(
             {reinterpret_cast<const uint8_t*>(png.data()), png.size()},
             fmt::format("episode {} frame {} image '{}'", episode_index, frame_indices[i], key));
-        if (i == 0) stacked = Array::zeros(DType::kUInt8, {n, img.dim(0), img.dim(1), 3});
+        if (i == 0) stacked = Array::uninitialized(DType::kUInt8, {n, img.dim(0), img.dim(1), 3});
         if (img.nbytes() * n != stacked.nbytes()) {
           throw FormatError(fmt::format("episode {} image '{}': frame {} has another size", episode_index,
                                         key, frame_indices[i]));
@@ -253,7 +259,7 @@ Sample LeRobotDataset::frames(int64_t episode_index, std::span<const int64_t> fr
     const Array& column = t.columns.at(key);
     Shape shape = column.shape();
     shape[0] = n;
-    Array rows = Array::zeros(column.dtype(), shape);
+    Array rows = Array::uninitialized(column.dtype(), shape);  // every row copied below
     const size_t width = column.nbytes() / static_cast<size_t>(e.length);
     for (int64_t i = 0; i < n; ++i) {
       std::memcpy(static_cast<uint8_t*>(rows.raw_mutable()) + i * width,

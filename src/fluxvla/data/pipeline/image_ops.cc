@@ -225,7 +225,7 @@ Array resize(const Array& images, int64_t height, int64_t width, Filter filter) 
     throw InvalidArgument(fmt::format("resize: bad size [{}, {}]", height, width));
   const Geometry g = geometry(images);
   if (g.height == height && g.width == width) return images;
-  Array out = Array::zeros(DType::kUInt8, with_size(images, height, width));
+  Array out = Array::uninitialized(DType::kUInt8, with_size(images, height, width));
   const auto* src = static_cast<const uint8_t*>(images.raw());
   auto* dst = static_cast<uint8_t*>(out.raw_mutable());
   const int64_t in_frame = g.height * g.width * 3, out_frame = height * width * 3;
@@ -262,7 +262,7 @@ Array letterbox(const Array& images, int64_t height, int64_t width, Filter filte
   const int64_t rh = std::clamp<int64_t>(std::lround(g.height * s), 1, height);
   const int64_t rw = std::clamp<int64_t>(std::lround(g.width * s), 1, width);
   const Array scaled = resize(images, rh, rw, filter);
-  Array out = Array::zeros(DType::kUInt8, with_size(images, height, width));
+  Array out = Array::uninitialized(DType::kUInt8, with_size(images, height, width));
   std::memset(out.raw_mutable(), fill, out.nbytes());
   const int64_t top = (height - rh) / 2, left = (width - rw) / 2;
   const auto* src = static_cast<const uint8_t*>(scaled.raw());
@@ -284,7 +284,7 @@ Array crop(const Array& images, int64_t top, int64_t left, int64_t height, int64
         fmt::format("crop: window top={} left={} size [{}, {}] outside an image of [{}, {}]", top, left,
                     height, width, g.height, g.width));
   }
-  Array out = Array::zeros(DType::kUInt8, with_size(images, height, width));
+  Array out = Array::uninitialized(DType::kUInt8, with_size(images, height, width));
   const auto* src = static_cast<const uint8_t*>(images.raw());
   auto* dst = static_cast<uint8_t*>(out.raw_mutable());
   for (int64_t t = 0; t < g.frames; ++t) {
@@ -358,7 +358,7 @@ void adjust_hue(Array& images, double shift) {
 Array rotate(const Array& images, double degrees, uint8_t fill) {
   check_hwc(images, "rotate");
   const Geometry g = geometry(images);
-  Array out = Array::zeros(DType::kUInt8, images.shape());
+  Array out = Array::uninitialized(DType::kUInt8, images.shape());
   const double a = degrees * M_PI / 180.0, c = std::cos(a), s = std::sin(a);
   const double cx = (g.width - 1) * 0.5, cy = (g.height - 1) * 0.5;
   const auto* src = static_cast<const uint8_t*>(images.raw());
@@ -399,7 +399,7 @@ Array to_chw_float(const Array& images, const std::array<float, 3>& mean, const 
   check_hwc(images, "to_chw_float");
   const Geometry g = geometry(images);
   Shape shape = images.ndim() == 3 ? Shape{3, g.height, g.width} : Shape{g.frames, 3, g.height, g.width};
-  Array out = Array::zeros(DType::kFloat32, shape);
+  Array out = Array::uninitialized(DType::kFloat32, shape);
   const auto* src = static_cast<const uint8_t*>(images.raw());
   auto* dst = static_cast<float*>(out.raw_mutable());
   const int64_t pixels = g.height * g.width;

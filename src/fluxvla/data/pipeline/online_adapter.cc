@@ -53,7 +53,7 @@ Sample OnlineAdapter::prepare(const Sample& observation) {
     const WindowFrames frames = window_frames(step_, step_ + 1, w.offsets);
     Shape shape = {static_cast<int64_t>(w.offsets.size())};
     shape.insert(shape.end(), now.shape().begin(), now.shape().end());
-    Array stacked = Array::zeros(now.dtype(), shape);
+    Array stacked = Array::uninitialized(now.dtype(), shape);  // every frame copied below
     for (size_t i = 0; i < frames.frames.size(); ++i) {
       const Array& src = hist[static_cast<size_t>(frames.frames[i] - first_kept)];
       std::memcpy(static_cast<uint8_t*>(stacked.raw_mutable()) + i * now.nbytes(), src.raw(), now.nbytes());
