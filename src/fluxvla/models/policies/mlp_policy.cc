@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/models/policies/camera_encoder.h"
 #include "fluxvla/models/vla.h"
 
 namespace fluxvla::models {
@@ -32,30 +33,6 @@ struct MlpPolicyOptions {
     if (token_embedding_dim < 0) throw ConfigError("token_embedding_dim: must be >= 0");
   }
 };
-
-class CameraEncoderImpl : public torch::nn::Module {
- public:
-  explicit CameraEncoderImpl(const std::vector<int64_t>& channels) {
-    int64_t in = 3;
-    for (size_t k = 0; k < channels.size(); ++k) {
-      convs_.push_back(register_module(
-          fmt::format("conv{}", k),
-          torch::nn::Conv2d(torch::nn::Conv2dOptions(in, channels[k], 3).stride(2).padding(1))));
-      in = channels[k];
-    }
-    out_features = in;
-  }
-  // [N, 3, H, W] -> [N, C]
-  torch::Tensor forward(torch::Tensor x) {
-    for (auto& c : convs_) x = torch::relu(c->forward(x));
-    return x.mean({2, 3});
-  }
-  int64_t out_features = 3;
-
- private:
-  std::vector<torch::nn::Conv2d> convs_;
-};
-TORCH_MODULE(CameraEncoder);
 
 class MlpPolicy final : public VLA {
  public:

@@ -1,0 +1,25 @@
+// FlowMatchingPolicy ("FlowMatchingPolicy"): features + replaceable flow head (the LLaVA / GR00T
+// pattern of issue 6, family 1, at CPU scale).
+//
+// Features (context tokens, width W): one token per camera frame (CameraEncoder -> Linear), one
+// state token (the state window flattened -> Linear), one token per prompt token (embedding +
+// learned position; padding masked). Flow head: the noisy action chunk as H tokens (Linear +
+// learned position + the sinusoidal embedding of each position's time through an MLP), `depth`
+// pre-norm blocks of self-attention, cross-attention to the context and an MLP, then a Linear to
+// the velocity [B, H, D_a]. (GR00T modulates its DiT blocks with adaptive LayerNorm; this head
+// adds the time embedding to the tokens instead.)
+// Training: flow_interpolate with times from flow_sample_time, training-time RTC when
+// rtc_max_delay > 1, loss = squared velocity error over valid positions (not padded, not RTC
+// prefix), per-sample mean, weighted batch mean. Inference: `num_steps` Euler steps from noise
+// (PredictOptions::noise_seed seeds it; denoising_steps overrides num_steps); RTC prefix mode
+// keeps positions < prefix_length equal to prefix_actions at clean time through every step and at
+// the end. Guidance modes are not implemented (InvalidArgument).
+#pragma once
+
+#include "fluxvla/core/registry.h"
+
+namespace fluxvla::models {
+
+void register_flow_matching_policy(Registry& registry);
+
+}  // namespace fluxvla::models

@@ -1,0 +1,266 @@
+// The "adding a model" acceptance recipe (issue 6) for the policy families (MlpPolicy,
+// FlowMatchingPolicy): construction from config, finite gradients on every trainable parameter,
+// save -> load -> identical predictions, predict determinism, per-sample weights, freezing,
+// overfitting a tiny batch (loss / 10); and the flow conventions, training-time RTC masking and
+// prefix conditioning of the flow family.
+#include <torch/torch.h>
+
+#include "fluxvla/core/config_io.h"
+#include "fluxvla/core/error.h"
+#include "fluxvla/models/flow_matching.h"
+#include "fluxvla/models/vla.h"
+#include "fluxvla/models/weights.h"
+#include "test_support.h"
+
+namespace fluxvla::models {
+namespace {
+
+ModelEnv tiny_env() {
+  ModelEnv e;
+  e.action_dim = 4;
+  e.action_horizon = 5;
+  e.state_dim = 3;
+  e.state_history = 2;
+  e.cameras = {"observation.images.top"};
+  e.camera_frames = 1;
+  e.image_height = 16;
+  e.image_width = 16;
+  e.max_prompt_length = 6;
+  e.vocab_size = 50;
+  return e;
+}
+
+Batch tiny_batch(int64_t b, uint64_t seed) {
+  torch::manual_seed(seed);
+  Batch batch;
+  batch.size = b;
+  batch.tensors["observation.state"] = torch::randn({b, 2, 3});
+  batch.tensors["observation.images.top"] = torch::rand({b, 1, 3, 16, 16}) * 2 - 1;
+  batch.tensors["lang.tokens"] = torch::randint(0, 50, {b, 6}, torch::kLong);
+  batch.tensors["lang.mask"] = torch::ones({b, 6}, torch::kBool);
+  batch.tensors["action"] = torch::randn({b, 5, 4});
+  batch.tensors["action_is_pad"] = torch::zeros({b, 5}, torch::kBool);
+  return batch;
+}
+
+class PolicyFamiliesTest : public testing::FluxvlaTest {
+ protected:
+  void SetUp() override {
+    FluxvlaTest::SetUp();
+    register_models(registry_);
+  }
+  std::shared_ptr<VLA> build(const std::string& yaml, uint64_t seed = 1) {
+    torch::manual_seed(seed);
+    return registry_.build<VLA>(parse_yaml(yaml, "model.yaml"), "model", tiny_env());
+  }
+  Registry registry_;
+  testing::TempDir dir_;
+};
+
+constexpr const char* kConfig =
+    "{type: MlpPolicy, hidden: 32, depth: 2, conv_channels: [4, 8], token_embedding_dim: 8}";
+
+TEST_F(PolicyFamiliesTest, ForwardBackwardGivesFiniteGradientsOnEveryTrainableParameter) {
+  auto model = build(kConfig);
+  const ForwardOutput out = model->forward(tiny_batch(4, 3));
+  ASSERT_EQ(out.loss.dim(), 0);
+  out.loss.backward();
+  int64_t checked = 0;
+  for (const auto& p : model->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_TRUE(torch::isfinite(p.value().grad()).all().item<bool>()) << p.key();
+    ++checked;
+  }
+  EXPECT_GT(checked, 8);
+  EXPECT_EQ(model->predict_action(tiny_batch(4, 3), {}).sizes(), (std::vector<int64_t>{4, 5, 4}));
+}
+
+TEST_F(PolicyFamiliesTest, SaveLoadGivesBitIdenticalPredictionsAndPredictIsDeterministic) {
+  auto a = build(kConfig, 1);
+  auto b = build(kConfig, 2);  // other initial weights
+  const Batch batch = tiny_batch(3, 9);
+  torch::NoGradGuard no_grad;
+  ASSERT_FALSE(torch::equal(a->predict_action(batch, {}), b->predict_action(batch, {})));
+  save_safetensors(*a, dir_.path() / "m.safetensors");
+  const LoadReport report = load_weights(*b, dir_.path() / "m.safetensors");
+  EXPECT_TRUE(report.complete()) << report.summary();
+  EXPECT_TRUE(torch::equal(a->predict_action(batch, {}), b->predict_action(batch, {})));
+  EXPECT_TRUE(torch::equal(a->predict_action(batch, {}), a->predict_action(batch, {})));
+}
+
+TEST_F(PolicyFamiliesTest, PerSampleWeightsScaleEachSamplesLossAndPaddingIsMasked) {
+  auto model = build(kConfig);
+  torch::NoGradGuard no_grad;
+  Batch batch = tiny_batch(2, 5);
+  const double l0 =
+      model
+          ->forward(Batch{{{"observation.state", batch.at("observation.state").narrow(0, 0, 1)},
+                           {"observation.images.top", batch.at("observation.images.top").narrow(0, 0, 1)},
+                           {"lang.tokens", batch.at("lang.tokens").narrow(0, 0, 1)},
+                           {"lang.mask", batch.at("lang.mask").narrow(0, 0, 1)},
+                           {"action", batch.at("action").narrow(0, 0, 1)},
+                           {"action_is_pad", batch.at("action_is_pad").narrow(0, 0, 1)}},
+                          {},
+                          1})
+          .loss.item<double>();
+  batch.tensors["weight"] = torch::tensor({2.0f, 0.0f});
+  EXPECT_NEAR(model->forward(batch).loss.item<double>(), 2.0 * l0 / 2.0, 1e-6);  // mean over 2 samples
+  // Padded steps do not count: changing their targets leaves the loss unchanged.
+  batch.tensors.erase("weight");
+  batch.tensors["action_is_pad"] =
+      torch::tensor({{false, false, false, true, true}, {false, false, false, false, true}});
+  const double padded = model->forward(batch).loss.item<double>();
+  batch.tensors["action"] = batch.at("action").clone();
+  batch.tensors["action"].index_put_({0, 4}, 100.0);
+  EXPECT_NEAR(model->forward(batch).loss.item<double>(), padded, 1e-6);
+}
+
+TEST_F(PolicyFamiliesTest, FreezingNamesModulesAndParameterGroupsSkipDecayOnBiasesAndEmbeddings) {
+  auto model = build("{type: MlpPolicy, hidden: 32, conv_channels: [4], freeze: [trunk]}");
+  for (const auto& p : model->named_parameters()) {
+    EXPECT_EQ(p.value().requires_grad(), p.key().rfind("trunk.", 0) != 0) << p.key();
+  }
+  const auto groups = model->parameter_groups(0.1);
+  ASSERT_EQ(groups.size(), 2u);
+  for (const auto& name : groups[1].names) {
+    EXPECT_TRUE(name.find("bias") != std::string::npos || name.find("embed") != std::string::npos) << name;
+  }
+  EXPECT_EQ(groups[0].weight_decay, 0.1);
+  FLUXVLA_EXPECT_THROW_WITH(build("{type: MlpPolicy, freeze: [trunc]}"), ConfigError, "'trunc'",
+                            "did you mean 'trunk'");
+}
+
+TEST_F(PolicyFamiliesTest, OverfitsATinyBatch) {
+  auto model = build(kConfig);
+  const Batch batch = tiny_batch(8, 11);
+  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(3e-3));
+  double first = 0, last = 0;
+  for (int step = 0; step < 400; ++step) {
+    opt.zero_grad();
+    const ForwardOutput out = model->forward(batch);
+    out.loss.backward();
+    opt.step();
+    if (step == 0) first = out.loss.item<double>();
+    last = out.loss.item<double>();
+  }
+  EXPECT_LT(last, first / 10) << "first " << first << " last " << last;
+}
+
+// ---- FlowMatchingPolicy ------------------------------------------------------------------------
+
+constexpr const char* kFlow =
+    "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, conv_channels: [4, 8]}";
+
+TEST_F(PolicyFamiliesTest, FlowConventionsInterpolateAndIntegrateExactly) {
+  torch::manual_seed(0);
+  const torch::Tensor a = torch::randn({2, 5, 4}), eps = torch::randn({2, 5, 4});
+  for (FlowConvention c : {FlowConvention::kPi0, FlowConvention::kGroot}) {
+    const auto [x_clean, u] = flow_interpolate(a, eps, torch::full({2, 5}, flow_clean_time(c)), c);
+    EXPECT_TRUE(torch::allclose(x_clean, a));
+    const auto [x_noise, u2] = flow_interpolate(a, eps, torch::full({2, 5}, flow_noise_time(c)), c);
+    EXPECT_TRUE(torch::allclose(x_noise, eps));
+    // The path is straight: one Euler step with the exact velocity goes from noise to the actions.
+    const double dt = flow_clean_time(c) - flow_noise_time(c);
+    EXPECT_TRUE(torch::allclose(x_noise + dt * u, a, 1e-6, 1e-6));
+    EXPECT_TRUE(torch::allclose(u, c == FlowConvention::kPi0 ? eps - a : a - eps));
+  }
+  // pi0: x_t = (1 - t) a + t eps at t = 0.25.
+  const auto [x, u] = flow_interpolate(a, eps, torch::full({2, 5}, 0.25), FlowConvention::kPi0);
+  EXPECT_TRUE(torch::allclose(x, 0.75 * a + 0.25 * eps));
+  const torch::Tensor t = flow_sample_time(10000, 1.5, 1.0, FlowConvention::kPi0);
+  EXPECT_GE(t.min().item<double>(), 0.001 - 1e-6);
+  EXPECT_LE(t.max().item<double>(), 1.0 + 1e-6);
+  EXPECT_NEAR(t.mean().item<double>(), 0.001 + 0.999 * 0.6, 0.02);  // Beta(1.5, 1) mean 0.6
+  const torch::Tensor tg = flow_sample_time(10000, 1.5, 1.0, FlowConvention::kGroot);
+  EXPECT_NEAR(tg.mean().item<double>(), 1 - (0.001 + 0.999 * 0.6), 0.02);
+}
+
+TEST_F(PolicyFamiliesTest, TrainingTimeRtcGivesThePrefixCleanTimeAndNoLoss) {
+  const torch::Tensor t = torch::full({3, 6}, 0.7);
+  const torch::Tensor d = torch::tensor({0, 2, 5}, torch::kLong);
+  const auto [times, keep] = rtc_apply_delays(t, d, FlowConvention::kPi0);
+  EXPECT_EQ(times[0][0].item<double>(), 0.7f);
+  EXPECT_EQ(times[1][1].item<double>(), 0.0);
+  EXPECT_NEAR(times[1][2].item<double>(), 0.7, 1e-6);
+  EXPECT_EQ(keep[2].sum().item<double>(), 1.0);  // only position 5 counts
+  EXPECT_EQ(keep[0].sum().item<double>(), 6.0);
+  const auto [tg, kg] = rtc_apply_delays(t, d, FlowConvention::kGroot);
+  EXPECT_EQ(tg[2][4].item<double>(), 1.0);
+  for (DelayDistribution dist : {DelayDistribution::kUniform, DelayDistribution::kExponential}) {
+    const torch::Tensor delays = rtc_sample_delays(5000, 4, dist, 1.0);
+    EXPECT_GE(delays.min().item<int64_t>(), 0);
+    EXPECT_LE(delays.max().item<int64_t>(), 3);
+    const double zeros = (delays == 0).sum().item<double>() / 5000.0;
+    EXPECT_NEAR(zeros,
+                dist == DelayDistribution::kUniform
+                    ? 0.25
+                    : 1.0 / (1 + std::exp(-1.0) + std::exp(-2.0) + std::exp(-3.0)),
+                0.03);
+  }
+}
+
+TEST_F(PolicyFamiliesTest, FlowPolicyAcceptance) {
+  auto a = build(kFlow, 1);
+  const Batch batch = tiny_batch(4, 3);
+  const ForwardOutput out = a->forward(batch);
+  out.loss.backward();
+  for (const auto& p : a->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_TRUE(torch::isfinite(p.value().grad()).all().item<bool>()) << p.key();
+  }
+  PredictOptions o;
+  o.noise_seed = 5;
+  const torch::Tensor p1 = a->predict_action(batch, o);
+  EXPECT_EQ(p1.sizes(), (std::vector<int64_t>{4, 5, 4}));
+  EXPECT_TRUE(torch::equal(p1, a->predict_action(batch, o)));  // same seed: same chunk
+  o.noise_seed = 6;
+  EXPECT_FALSE(torch::equal(p1, a->predict_action(batch, o)));
+  o.noise_seed = 5;
+  auto b = build(kFlow, 2);
+  save_safetensors(*a, dir_.path() / "f.safetensors");
+  EXPECT_TRUE(load_weights(*b, dir_.path() / "f.safetensors").complete());
+  EXPECT_TRUE(torch::equal(p1, b->predict_action(batch, o)));
+  o.rtc_mode = RtcMode::kGuidanceVjp;
+  FLUXVLA_EXPECT_THROW_WITH(a->predict_action(batch, o), InvalidArgument,
+                            "guidance modes are not implemented");
+}
+
+TEST_F(PolicyFamiliesTest, FlowPrefixConditioningReturnsExactlyThePrefix) {
+  for (const char* convention : {"pi0", "groot"}) {
+    auto model = build(
+        std::string("{type: FlowMatchingPolicy, width: 32, depth: 1, conv_channels: [4], convention: ") +
+        convention + "}");
+    const Batch batch = tiny_batch(2, 4);
+    PredictOptions o;
+    o.rtc_mode = RtcMode::kPrefix;
+    o.prefix_length = 3;
+    o.prefix_actions = torch::randn({2, 5, 4});
+    const torch::Tensor out = model->predict_action(batch, o);
+    EXPECT_TRUE(torch::equal(out.narrow(1, 0, 3), o.prefix_actions.narrow(1, 0, 3))) << convention;
+    EXPECT_FALSE(torch::equal(out.narrow(1, 3, 2), o.prefix_actions.narrow(1, 3, 2))) << convention;
+  }
+}
+
+TEST_F(PolicyFamiliesTest, FlowPolicyOverfitsATinyBatch) {
+  auto model = build("{type: FlowMatchingPolicy, width: 64, depth: 2, conv_channels: [8], rtc_max_delay: 3}");
+  const Batch batch = tiny_batch(8, 11);
+  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(2e-3));
+  double first = 0, last = 0;
+  for (int step = 0; step < 600; ++step) {
+    opt.zero_grad();
+    const ForwardOutput out = model->forward(batch);
+    out.loss.backward();
+    opt.step();
+    if (step < 20) first += out.loss.item<double>() / 20;
+    if (step >= 580) last += out.loss.item<double>() / 20;
+  }
+  EXPECT_LT(last, first / 10) << "first " << first << " last " << last;
+  // Sampling then lands near the memorized chunks.
+  PredictOptions o;
+  o.noise_seed = 1;
+  const double err = (model->predict_action(batch, o) - batch.at("action")).abs().mean().item<double>();
+  EXPECT_LT(err, 0.3) << "mean |sampled - target| " << err;
+}
+
+}  // namespace
+}  // namespace fluxvla::models
