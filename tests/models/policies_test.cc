@@ -221,8 +221,78 @@ TEST_F(PolicyFamiliesTest, FlowPolicyAcceptance) {
   EXPECT_TRUE(load_weights(*b, dir_.path() / "f.safetensors").complete());
   EXPECT_TRUE(torch::equal(p1, b->predict_action(batch, o)));
   o.rtc_mode = RtcMode::kGuidanceVjp;
-  FLUXVLA_EXPECT_THROW_WITH(a->predict_action(batch, o), InvalidArgument,
-                            "guidance modes are not implemented");
+  o.prefix_length = 2;
+  FLUXVLA_EXPECT_THROW_WITH(a->predict_action(batch, o), InvalidArgument, "needs prefix_actions [B, 5, D]");
+}
+
+TEST_F(PolicyFamiliesTest, GuidanceWeightSchedules) {
+  EXPECT_TRUE(torch::allclose(guidance_weights(6, 2, GuidanceWeights::kOnes),
+                              torch::tensor({1.f, 1.f, 1.f, 1.f, 0.f, 0.f})));
+  EXPECT_TRUE(torch::allclose(guidance_weights(6, 2, GuidanceWeights::kLinear),
+                              torch::tensor({1.f, 1.f, 1.f, 0.5f, 0.f, 0.f})));
+  EXPECT_TRUE(torch::allclose(guidance_weights(6, 2, GuidanceWeights::kExp),
+                              torch::tensor({1.f, 1.f, 1.f, static_cast<float>(std::exp(-1.5)), 0.f, 0.f})));
+  EXPECT_EQ(guidance_weights(6, 2, GuidanceWeights::kZeros).abs().sum().item<double>(), 0.0);
+}
+
+TEST_F(PolicyFamiliesTest, GuidanceMatchesItsFormulaAndTheVjpMatchesFiniteDifferences) {
+  torch::manual_seed(3);
+  const torch::Tensor m = torch::randn({2, 2}, torch::kFloat64);
+  const auto fn = [&](const torch::Tensor& x) { return torch::tanh(torch::matmul(x, m)) + 0.3 * x * x; };
+  const torch::Tensor x = torch::randn({1, 3, 2}, torch::kFloat64),
+                      prev = torch::randn({1, 3, 2}, torch::kFloat64);
+  const torch::Tensor w = torch::tensor({1.0, 0.5, 0.0}, torch::kFloat64);
+  for (FlowConvention c : {FlowConvention::kPi0, FlowConvention::kGroot}) {
+    const double t = c == FlowConvention::kPi0 ? 0.7 : 0.3;  // progress tau = 0.3 either way
+    const double tau = 0.3;
+    const double weight =
+        std::min(5.0, ((1 - tau) / tau) * (tau * tau + (1 - tau) * (1 - tau)) / ((1 - tau) * (1 - tau)));
+    const double sign = c == FlowConvention::kPi0 ? -1.0 : 1.0, tc = flow_clean_time(c);
+    const torch::Tensor v = fn(x);
+    const torch::Tensor none = torch::zeros({3}, torch::kFloat64);
+    EXPECT_TRUE(torch::allclose(guided_velocity(fn, x, t, prev, none, 5.0, c, false), v));
+    EXPECT_TRUE(torch::allclose(guided_velocity(fn, x, t, prev, none, 5.0, c, true), v));
+    const torch::Tensor x_hat = x + (tc - t) * v;
+    const torch::Tensor direct = v + sign * weight * w.view({1, 3, 1}) * (prev - x_hat);
+    EXPECT_TRUE(torch::allclose(guided_velocity(fn, x, t, prev, w, 5.0, c, false), direct, 1e-9, 1e-12));
+    // VJP: J^T u by central finite differences of x_hat, element by element.
+    const torch::Tensor u = w.view({1, 3, 1}) * (prev - x_hat);
+    torch::Tensor jt_u = torch::zeros_like(x);
+    const double h = 1e-6;
+    for (int64_t k = 0; k < x.numel(); ++k) {
+      torch::Tensor e = torch::zeros_like(x);
+      e.view({-1})[k] = h;
+      const torch::Tensor xp = x + e, xm = x - e;
+      const torch::Tensor dx_hat = (xp + (tc - t) * fn(xp) - (xm + (tc - t) * fn(xm))) / (2 * h);
+      jt_u.view({-1})[k] = (dx_hat * u).sum();
+    }
+    const torch::Tensor expected = v + sign * weight * jt_u;
+    const torch::Tensor got = guided_velocity(fn, x, t, prev, w, 5.0, c, true);
+    EXPECT_LT((got - expected).abs().max().item<double>(), 1e-7);
+  }
+}
+
+TEST_F(PolicyFamiliesTest, GuidedSamplingWithZeroWeightsEqualsUnguidedAndGuidancePullsTowardThePrefix) {
+  auto model = build(kFlow, 1);
+  const Batch batch = tiny_batch(2, 4);
+  PredictOptions plain;
+  plain.noise_seed = 9;
+  const torch::Tensor free = model->predict_action(batch, plain);
+  PredictOptions g = plain;
+  g.prefix_actions = torch::randn({2, 5, 4});
+  g.prefix_length = 2;
+  for (RtcMode mode : {RtcMode::kGuidanceDirect, RtcMode::kGuidanceVjp}) {
+    g.rtc_mode = mode;
+    g.schedule = GuidanceSchedule::kZeros;
+    EXPECT_TRUE(torch::allclose(model->predict_action(batch, g), free, 1e-6, 1e-6));
+    g.schedule = GuidanceSchedule::kOnes;
+    const torch::Tensor guided = model->predict_action(batch, g);
+    const double before =
+        (free.narrow(1, 0, 2) - g.prefix_actions.narrow(1, 0, 2)).abs().mean().item<double>();
+    const double after =
+        (guided.narrow(1, 0, 2) - g.prefix_actions.narrow(1, 0, 2)).abs().mean().item<double>();
+    EXPECT_LT(after, before) << "guidance did not move the prefix toward the previous chunk";
+  }
 }
 
 TEST_F(PolicyFamiliesTest, FlowPrefixConditioningReturnsExactlyThePrefix) {

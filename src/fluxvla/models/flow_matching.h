@@ -15,6 +15,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <functional>
 #include <utility>
 
 namespace fluxvla::models {
@@ -42,5 +43,24 @@ torch::Tensor rtc_sample_delays(int64_t batch, int64_t max_delay, DelayDistribut
 // and mask 0.
 std::pair<torch::Tensor, torch::Tensor> rtc_apply_delays(const torch::Tensor& t, const torch::Tensor& delays,
                                                          FlowConvention convention);
+
+// Test-time RTC guidance (the original FluxVLA's, in the convention-free form used here):
+//   clean estimate   x_hat = x + (t_clean - t) v          (GR00T: x + (1 - t) v; pi0: x - t v)
+//   progress         tau = |t - t_noise|  (0 at noise, 1 at clean)
+//   weight           c = min(max_weight, ((1 - tau) / tau) (tau^2 + (1 - tau)^2) / (1 - tau)^2)
+//   direct           v' = v + sign(t_clean - t_noise) c W (prev - x_hat)
+//   VJP              v' = v + sign(t_clean - t_noise) c J^T (W (prev - x_hat)),  J = d x_hat / d x
+//                    (autograd through the denoiser `velocity_fn`)
+// W [H] per-position weights (guidance_weights). prev [B, H, D] is the previous chunk in model space.
+torch::Tensor guided_velocity(const std::function<torch::Tensor(const torch::Tensor&)>& velocity_fn,
+                              const torch::Tensor& x, double t, const torch::Tensor& prev,
+                              const torch::Tensor& weights, double max_weight, FlowConvention convention,
+                              bool vjp);
+
+// Per-position guidance weights [H]: 1 for i < prefix_length; over [prefix_length, decay_end)
+// (decay_end = 2 prefix_length, clipped to H) exp(-3 frac) (kExp), 1 - frac (kLinear) or 1
+// (kOnes), frac = (i - p) / (decay_end - p); 0 after. kZeros: all zero (no guidance).
+enum class GuidanceWeights { kExp, kLinear, kOnes, kZeros };
+torch::Tensor guidance_weights(int64_t horizon, int64_t prefix_length, GuidanceWeights schedule);
 
 }  // namespace fluxvla::models

@@ -65,6 +65,51 @@ std::pair<torch::Tensor, torch::Tensor> rtc_apply_delays(const torch::Tensor& t,
   return {times, (~prefix).to(torch::kFloat32)};
 }
 
+torch::Tensor guidance_weights(int64_t horizon, int64_t p, GuidanceWeights schedule) {
+  torch::Tensor w = torch::zeros({horizon});
+  if (schedule == GuidanceWeights::kZeros) return w;
+  p = std::clamp<int64_t>(p, 0, horizon);
+  const int64_t end = std::min(horizon, 2 * p);
+  for (int64_t i = 0; i < horizon; ++i) {
+    double v = 0;
+    if (i < p) {
+      v = 1;
+    } else if (i < end) {
+      const double frac = static_cast<double>(i - p) / static_cast<double>(end - p);
+      v = schedule == GuidanceWeights::kExp      ? std::exp(-3 * frac)
+          : schedule == GuidanceWeights::kLinear ? 1 - frac
+                                                 : 1;
+    }
+    w[i] = v;
+  }
+  return w;
+}
+
+torch::Tensor guided_velocity(const std::function<torch::Tensor(const torch::Tensor&)>& velocity_fn,
+                              const torch::Tensor& x, double t, const torch::Tensor& prev,
+                              const torch::Tensor& weights, double max_weight, FlowConvention c, bool vjp) {
+  const double t_clean = flow_clean_time(c), t_noise = flow_noise_time(c);
+  const double sign = t_clean > t_noise ? 1.0 : -1.0;
+  const double tau = std::clamp(std::abs(t - t_noise), 1e-6, 1.0);
+  const double ratio =
+      tau >= 1.0 ? 0.0 : ((1 - tau) / tau) * (tau * tau + (1 - tau) * (1 - tau)) / ((1 - tau) * (1 - tau));
+  const double weight = std::min(max_weight, ratio);
+  const torch::Tensor w = weights.view({1, -1, 1}).to(x.scalar_type());
+  if (!vjp) {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor v = velocity_fn(x);
+    const torch::Tensor x_hat = x + (t_clean - t) * v;
+    return v + sign * weight * w * (prev - x_hat);
+  }
+  torch::AutoGradMode enable(true);
+  const torch::Tensor xg = x.detach().requires_grad_(true);
+  const torch::Tensor v = velocity_fn(xg);
+  const torch::Tensor x_hat = xg + (t_clean - t) * v;
+  const torch::Tensor err = (w * (prev - x_hat)).detach();
+  const torch::Tensor jt_err = torch::autograd::grad({x_hat}, {xg}, {err})[0];
+  return (v + sign * weight * jt_err).detach();
+}
+
 namespace {
 
 struct FlowMatchingPolicyOptions {
@@ -272,10 +317,8 @@ class FlowMatchingPolicy final : public VLA {
   }
 
   torch::Tensor predict_action(const Batch& batch, const PredictOptions& options) override {
-    if (options.rtc_mode == RtcMode::kGuidanceDirect || options.rtc_mode == RtcMode::kGuidanceVjp) {
-      throw InvalidArgument(
-          "FlowMatchingPolicy: RTC guidance modes are not implemented yet; use rtc_mode prefix");
-    }
+    const bool guidance =
+        options.rtc_mode == RtcMode::kGuidanceDirect || options.rtc_mode == RtcMode::kGuidanceVjp;
     torch::NoGradGuard no_grad;
     const auto [ctx, ctx_mask] = context(batch);
     const int64_t b = ctx.size(0), h = env_.action_horizon,
@@ -283,14 +326,24 @@ class FlowMatchingPolicy final : public VLA {
     auto gen = at::detail::createCPUGenerator(options.noise_seed);
     torch::Tensor x = at::randn({b, h, env_.action_dim}, gen, torch::TensorOptions().dtype(torch::kFloat32));
     const bool prefix = options.rtc_mode == RtcMode::kPrefix && options.prefix_length > 0;
-    const int64_t p = prefix ? std::min<int64_t>(options.prefix_length, h) : 0;
-    torch::Tensor prefix_mask;
-    if (prefix) {
-      if (!options.prefix_actions.defined() || options.prefix_actions.size(1) < p) {
-        throw InvalidArgument(
-            fmt::format("FlowMatchingPolicy: prefix_length {} needs prefix_actions [B, >= {}, D]", p, p));
+    const int64_t p = (prefix || guidance) ? std::min<int64_t>(options.prefix_length, h) : 0;
+    if (prefix || guidance) {
+      const bool ok = options.prefix_actions.defined() && options.prefix_actions.dim() == 3 &&
+                      options.prefix_actions.size(1) >= (guidance ? h : p);
+      if (!ok) {
+        throw InvalidArgument(fmt::format(
+            "FlowMatchingPolicy: RTC mode needs prefix_actions [B, {}, D] (the previous chunk, model space)",
+            guidance ? h : p));
       }
-      prefix_mask = (torch::arange(h) < p).view({1, h, 1});
+    }
+    torch::Tensor weights;
+    if (guidance) {
+      const GuidanceWeights schedule =
+          options.schedule == GuidanceSchedule::kExp      ? GuidanceWeights::kExp
+          : options.schedule == GuidanceSchedule::kLinear ? GuidanceWeights::kLinear
+          : options.schedule == GuidanceSchedule::kOnes   ? GuidanceWeights::kOnes
+                                                          : GuidanceWeights::kZeros;
+      weights = guidance_weights(h, p, schedule);
     }
     auto restore = [&](torch::Tensor& xs) {
       if (prefix) {
@@ -304,7 +357,14 @@ class FlowMatchingPolicy final : public VLA {
       const double tk = t0 + dt * static_cast<double>(k);
       torch::Tensor t = torch::full({b, h}, tk);
       if (prefix) t.narrow(1, 0, p).fill_(t1);
-      x = x + dt * velocity(x, t, ctx, ctx_mask);
+      if (guidance) {
+        const auto fn = [&](const torch::Tensor& xs) { return velocity(xs, t, ctx, ctx_mask); };
+        x = x + dt * guided_velocity(fn, x, tk, options.prefix_actions.to(torch::kFloat32), weights,
+                                     options.max_guidance_weight, o_.convention,
+                                     options.rtc_mode == RtcMode::kGuidanceVjp);
+      } else {
+        x = x + dt * velocity(x, t, ctx, ctx_mask);
+      }
       restore(x);
     }
     return x;

@@ -13,7 +13,8 @@
 // prefix), per-sample mean, weighted batch mean. Inference: `num_steps` Euler steps from noise
 // (PredictOptions::noise_seed seeds it; denoising_steps overrides num_steps); RTC prefix mode
 // keeps positions < prefix_length equal to prefix_actions at clean time through every step and at
-// the end. Guidance modes are not implemented (InvalidArgument).
+// the end; guidance modes (direct, VJP through the head with autograd) steer every Euler step
+// toward prefix_actions with the schedule's per-position weights (flow_matching.h).
 #pragma once
 
 #include "fluxvla/core/registry.h"
