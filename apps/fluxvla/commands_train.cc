@@ -253,7 +253,8 @@ void add_artifact_command(CLI::App* app) {
   auto pa = std::make_shared<PredictArgs>();
   auto* predict = artifact->add_subcommand(
       "predict",
-      "The inference path on recorded frames: rebuild the policy from the artifact alone, feed frames 0..FRAME\n"
+      "The inference path on recorded frames: rebuild the policy from the artifact alone, feed frames "
+      "0..FRAME\n"
       "of EPISODE of a LeRobot dataset as live observations (OnlineAdapter: the artifact's windows and\n"
       "transforms), predict at FRAME and print the robot-space action chunk as JSON.");
   predict->add_option("artifact", pa->artifact, "Artifact folder")->required();
@@ -267,14 +268,16 @@ void add_artifact_command(CLI::App* app) {
     auto dataset = data::lerobot::LeRobotDataset::open(pa->dataset);
     const ConfigValue* data_cfg = policy.config.find("data");
     auto adapter = data::build_online_adapter(registry, *data_cfg, policy.stats, dataset->info().fps);
-    const data::DataOptions options = parse_options<data::DataOptions>(*data_cfg, "data", ParseContext{&registry});
+    const data::DataOptions options =
+        parse_options<data::DataOptions>(*data_cfg, "data", ParseContext{&registry});
     const std::unique_ptr<data::Collator> collator = registry.build(options.collator);
     std::vector<std::string> keys = {"task"};
     for (const auto& f : dataset->info().features) {
       if (f.key != "action" && !data::lerobot::is_default_feature(f.key)) keys.push_back(f.key);
     }
     Sample model_input;
-    for (int64_t f = 0; f <= pa->frame; ++f) model_input = adapter->prepare(dataset->frame(pa->episode, f, keys));
+    for (int64_t f = 0; f <= pa->frame; ++f)
+      model_input = adapter->prepare(dataset->frame(pa->episode, f, keys));
     const torch::NoGradGuard no_grad;
     const torch::Tensor pred =
         policy.model->predict_action(models::batch_from_sample(collator->collate({model_input})), {});
@@ -285,7 +288,9 @@ void add_artifact_command(CLI::App* app) {
       for (int64_t d = 0; d < robot.dim(1); ++d) row.push_back(robot.at<float>({h, d}));
       rows.push_back(row);
     }
-    std::printf("%s\n", nlohmann::json({{"episode", pa->episode}, {"frame", pa->frame}, {"action", rows}}).dump().c_str());
+    std::printf(
+        "%s\n",
+        nlohmann::json({{"episode", pa->episode}, {"frame", pa->frame}, {"action", rows}}).dump().c_str());
   });
 
   auto path = std::make_shared<std::string>();

@@ -202,10 +202,12 @@ TrainResult run_training(const Registry& registry, const TrainRequest& request) 
   train_resolved.set("scheduler", scheduler_cfg);
   resolved.set("train", train_resolved);
   // The thread policy as it took effect (train.threads holds the request).
-  resolved.set("runtime_threads", ConfigValue::map({{"torch_intra_op", ConfigValue::integer(torch::get_num_threads())},
-                                                    {"openblas_limited", ConfigValue::boolean(openblas)},
-                                                    {"loader_workers", ConfigValue::integer(pipeline.options.loader.num_workers)},
-                                                    {"world_size", ConfigValue::integer(dist.world_size())}}));
+  resolved.set(
+      "runtime_threads",
+      ConfigValue::map({{"torch_intra_op", ConfigValue::integer(torch::get_num_threads())},
+                        {"openblas_limited", ConfigValue::boolean(openblas)},
+                        {"loader_workers", ConfigValue::integer(pipeline.options.loader.num_workers)},
+                        {"world_size", ConfigValue::integer(dist.world_size())}}));
   if (lead) {
     fs::create_directories(run_dir);
     if (!resume_from) write_text_atomically(run_dir / "config.yaml", read_text(request.config_path));

@@ -62,7 +62,8 @@ Array stack_arrays(const std::vector<Sample>& samples, const std::string& key, c
   Shape shape = {static_cast<int64_t>(samples.size())};
   shape.insert(shape.end(), item.begin(), item.end());
   // Without padding every byte is copied below; with padding the fill must be defined.
-  Array out = pad_value == nullptr ? Array::uninitialized(first.dtype(), shape) : Array::zeros(first.dtype(), shape);
+  Array out =
+      pad_value == nullptr ? Array::uninitialized(first.dtype(), shape) : Array::zeros(first.dtype(), shape);
   const size_t item_bytes = static_cast<size_t>(shape_numel(item)) * dtype_size(first.dtype());
   auto* dst = static_cast<uint8_t*>(out.raw_mutable());
   if (pad_value != nullptr && *pad_value != 0) {
