@@ -7,6 +7,8 @@
 #include <atomic>
 #include <cerrno>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 
 #include <fmt/format.h>
 
@@ -70,6 +72,21 @@ void AtomicFileWriter::commit() {
     throw_os("cannot rename onto", final_path_, errno);
   committed_ = true;
   fsync_directory_of(final_path_);
+}
+
+void write_file_atomically(const std::filesystem::path& path, std::string_view text) {
+  AtomicFileWriter out(path);
+  out.write(text);
+  out.commit();
+}
+
+std::string read_whole_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError(path.string() + ": cannot open");
+  std::stringstream s;
+  s << in.rdbuf();
+  if (in.bad()) throw IoError(path.string() + ": read failed");
+  return s.str();
 }
 
 void publish_file_atomically(const std::filesystem::path& temp, const std::filesystem::path& final_path) {

@@ -48,6 +48,11 @@ class AtomicFileWriter {
 // fsync(temp), rename, fsync(directory). Throws IoError.
 void publish_file_atomically(const std::filesystem::path& temp, const std::filesystem::path& final_path);
 
+// Writes `text` as the whole file through an AtomicFileWriter. Throws IoError.
+void write_file_atomically(const std::filesystem::path& path, std::string_view text);
+// The whole file as bytes. Throws IoError naming the path.
+std::string read_whole_file(const std::filesystem::path& path);
+
 // A unique temporary name next to `final_path` ("<final>.tmp-<pid>-<n>"), not created.
 std::filesystem::path temp_path_for(const std::filesystem::path& final_path);
 

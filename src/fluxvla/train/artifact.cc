@@ -22,14 +22,6 @@ namespace {
 
 constexpr std::string_view kArtifactScheme = "artifact:";
 
-std::string read_text(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError(fmt::format("{}: cannot open", path.string()));
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 void copy_into(const fs::path& from, const fs::path& to) {
   std::error_code ec;
   fs::create_directories(to.parent_path());
@@ -114,8 +106,9 @@ fs::path export_artifact(const fs::path& run_dir, const std::optional<fs::path>&
       w.write(to_yaml(config));
       w.commit();
     }
-    const nlohmann::json trainer_state = nlohmann::json::parse(read_text(ck / "trainer_state.json"));
-    const nlohmann::json env = nlohmann::json::parse(read_text(run_dir / "model_env.json"));
+    const nlohmann::json trainer_state =
+        nlohmann::json::parse(io::read_whole_file(ck / "trainer_state.json"));
+    const nlohmann::json env = nlohmann::json::parse(io::read_whole_file(run_dir / "model_env.json"));
     ArtifactManifest m;
     const ConfigValue* type = config.find("model") ? config.find("model")->find("type") : nullptr;
     m.model_type = type && type->is_string() ? type->as_string() : "";
@@ -152,7 +145,7 @@ Policy load_policy(const Registry& registry, const fs::path& dir) {
   p.manifest = verify_artifact(dir);
   p.config = load_yaml_file((dir / "config.resolved.yaml").string());
   resolve_artifact_paths(&p.config, dir);
-  p.env = models::ModelEnv::from_json(nlohmann::json::parse(read_text(dir / "model_env.json")),
+  p.env = models::ModelEnv::from_json(nlohmann::json::parse(io::read_whole_file(dir / "model_env.json")),
                                       (dir / "model_env.json").string());
   p.stats =
       std::make_shared<const data::NormalizationStats>(data::NormalizationStats::load(dir / "stats.json"));

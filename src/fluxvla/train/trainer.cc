@@ -52,20 +52,6 @@ void register_train(Registry& registry) { register_optimization(registry); }
 
 namespace {
 
-void write_text_atomically(const fs::path& path, const std::string& text) {
-  io::AtomicFileWriter out(path);
-  out.write(text);
-  out.commit();
-}
-
-std::string read_text(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError(fmt::format("{}: cannot open", path.string()));
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 uint64_t step_seed(uint64_t seed, int64_t step, int64_t rank) {
   // SplitMix64 of the three: distinct streams per (step, rank), stable across runs.
   uint64_t z = seed ^ (0x9E3779B97F4A7C15ull * static_cast<uint64_t>(step + 1)) ^
@@ -185,7 +171,7 @@ TrainResult run_training(const Registry& registry, const TrainRequest& request) 
     const fs::path ck = *resume_from;
     models::load_weights(*model, ck / "model.safetensors");
     torch::load(*optimizer, (ck / "optimizer.pt").string());
-    state = TrainerState::from_json(nlohmann::json::parse(read_text(ck / "trainer_state.json")),
+    state = TrainerState::from_json(nlohmann::json::parse(io::read_whole_file(ck / "trainer_state.json")),
                                     (ck / "trainer_state.json").string());
     if (lead)
       log_info("resuming {} at step {} (epoch {}, batch {})", ck.string(), state.step, state.loader.epoch,
@@ -210,10 +196,11 @@ TrainResult run_training(const Registry& registry, const TrainRequest& request) 
                         {"world_size", ConfigValue::integer(dist.world_size())}}));
   if (lead) {
     fs::create_directories(run_dir);
-    if (!resume_from) write_text_atomically(run_dir / "config.yaml", read_text(request.config_path));
-    write_text_atomically(run_dir / "config.resolved.yaml", to_yaml(resolved));
+    if (!resume_from)
+      io::write_file_atomically(run_dir / "config.yaml", io::read_whole_file(request.config_path));
+    io::write_file_atomically(run_dir / "config.resolved.yaml", to_yaml(resolved));
     pipeline.stats->save(run_dir / "stats.json");
-    write_text_atomically(run_dir / "model_env.json", env.to_json().dump(2) + "\n");
+    io::write_file_atomically(run_dir / "model_env.json", env.to_json().dump(2) + "\n");
   }
   std::unique_ptr<MetricsLog> metrics =
       lead ? std::make_unique<MetricsLog>(run_dir, options.tensorboard) : nullptr;
@@ -235,7 +222,7 @@ TrainResult run_training(const Registry& registry, const TrainRequest& request) 
         models::save_safetensors(*model, staging / "model.safetensors");
         torch::save(*optimizer, (staging / "optimizer.pt").string());
         TrainerState s{step, loader->state()};
-        write_text_atomically(staging / "trainer_state.json", s.to_json().dump(2) + "\n");
+        io::write_file_atomically(staging / "trainer_state.json", s.to_json().dump(2) + "\n");
         checkpoints.commit(staging);
       } catch (...) {
         checkpoints.abort(staging);
@@ -273,8 +260,19 @@ TrainResult run_training(const Registry& registry, const TrainRequest& request) 
     const double step_loss = loss_sum / static_cast<double>(options.grad_accumulation_steps);
     dist.average_gradients(trainable);
     // Non-finite detection: every rank checks, all stop together, naming the first parameter.
+    // One synchronizing check over all gradients (a NaN or inf anywhere makes the sum non-finite);
+    // only then the per-parameter search that names the culprit.
     std::string bad = std::isfinite(step_loss) ? "" : "the loss";
+    bool grads_suspect = false;
     if (bad.empty()) {
+      std::vector<torch::Tensor> sums;
+      sums.reserve(trainable.size());
+      for (const auto& p : trainable) {
+        if (p.grad().defined()) sums.push_back(p.grad().abs().sum().to(torch::kFloat64));
+      }
+      grads_suspect = !sums.empty() && !std::isfinite(torch::stack(sums).sum().item<double>());
+    }
+    if (grads_suspect) {
       for (size_t i = 0; i < trainable.size(); ++i) {
         if (trainable[i].grad().defined() && !torch::isfinite(trainable[i].grad()).all().item<bool>()) {
           bad = "the gradient of parameter '" + trainable_names[i] + "'";
