@@ -233,17 +233,21 @@ void add_artifact_command(CLI::App* app) {
   auto run_dir = std::make_shared<std::string>();
   auto checkpoint = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
+  auto keep_lora = std::make_shared<bool>(false);
   auto* exp = artifact->add_subcommand(
       "export",
       "Write RUN_DIR/artifact from the latest (or --checkpoint) checkpoint: weights, resolved config,\n"
-      "statistics, tokenizer files, manifest.json with SHA-256 of every file.");
+      "statistics, tokenizer files, manifest.json with SHA-256 of every file. LoRA adapters\n"
+      "(model.lora) are merged into the weights unless --keep-lora.");
   exp->add_option("run_dir", *run_dir, "Run directory")->required()->check(CLI::ExistingDirectory);
   exp->add_option("--checkpoint", *checkpoint, "Checkpoint folder (default: checkpoints/latest)");
   exp->add_option("--out", *out, "Artifact folder (default: RUN_DIR/artifact)");
-  exp->callback([run_dir, checkpoint, out] {
+  exp->add_flag("--keep-lora", *keep_lora,
+                "Keep LoRA adapters separate (config and weights as trained) instead of merging them");
+  exp->callback([run_dir, checkpoint, out, keep_lora] {
     const fs::path dest = train::export_artifact(
         *run_dir, checkpoint->empty() ? std::nullopt : std::optional<fs::path>(*checkpoint),
-        out->empty() ? std::nullopt : std::optional<fs::path>(*out));
+        out->empty() ? std::nullopt : std::optional<fs::path>(*out), *keep_lora);
     std::printf("wrote %s\n", dest.c_str());
   });
   struct PredictArgs {

@@ -114,6 +114,32 @@ def test_artifact_alone_rebuilds_the_policy(fluxvla_bin, dataset, tmp_path):
     assert summary["samples"] == 80 and len(summary["l1_per_dim"]) == 6 and "wrote" in out.stdout
 
 
+def test_lora_is_merged_on_export_and_predicts_as_the_adapter_model(fluxvla_bin, dataset, tmp_path):
+    run_dir = tmp_path / "run"
+    run(train_cmd(fluxvla_bin, dataset, run_dir, "train.max_steps=60", "model.lora.rank=4", "model.lora.alpha=8",
+                  "model.lora.targets=[trunk.*]", "model.freeze=[cameras]"))
+    ck = weights(run_dir)
+    adapters = sorted(k for k in ck if "lora_" in k)
+    assert adapters and all(k.startswith("trunk.") for k in adapters)
+    kept = tmp_path / "kept"
+    run([str(fluxvla_bin), "artifact", "export", str(run_dir), "--keep-lora", "--out", str(kept)])
+    merged = run_dir / "artifact"
+    m = load_file(str(merged / "model.safetensors"))
+    assert not any("lora_" in k for k in m) and set(m) == {k for k in ck if "lora_" not in k}
+    # Merged: W + (alpha / r) B A, computed here with numpy in float64.
+    for name in ("trunk.0", "trunk.2"):
+        want = ck[f"{name}.weight"].astype(np.float64) + 2.0 * (
+            ck[f"{name}.lora_B.weight"].astype(np.float64) @ ck[f"{name}.lora_A.weight"].astype(np.float64))
+        assert np.allclose(m[f"{name}.weight"], want, atol=1e-6)
+        assert not np.array_equal(m[f"{name}.weight"], ck[f"{name}.weight"])  # the adapters trained
+    manifest = json.loads((merged / "manifest.json").read_text())
+    assert manifest["info"]["lora_merged"] == {"rank": 4, "alpha": 8.0}
+    predict = lambda art: np.array(json.loads(run([str(fluxvla_bin), "artifact", "predict", str(art), "--dataset",
+                                                   str(dataset), "--episode", "3", "--frame", "5"]).stdout)["action"])
+    a, b = predict(merged), predict(kept)
+    assert np.max(np.abs(a - b)) < 1e-4, np.max(np.abs(a - b))
+
+
 def test_tampered_or_incomplete_artifacts_fail_naming_the_file(fluxvla_bin, dataset, tmp_path):
     run_dir = tmp_path / "run"
     run(train_cmd(fluxvla_bin, dataset, run_dir, "train.max_steps=10"))

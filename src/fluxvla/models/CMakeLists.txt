@@ -6,6 +6,7 @@ fluxvla_add_library(models
   SOURCES
     blocks_transformer.cc
     blocks_vision.cc
+    linear.cc
     weights.cc
   PUBLIC_LIBS fluxvla::io)
 # Not fluxvla::data (yet): Debian's libsentencepiece.so.0 (linked by data) bundles and exports its

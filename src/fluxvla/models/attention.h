@@ -19,6 +19,7 @@
 #include <string>
 
 #include "fluxvla/models/kv_cache.h"
+#include "fluxvla/models/linear.h"
 #include "fluxvla/models/rotary.h"
 
 namespace fluxvla::models {
@@ -52,7 +53,7 @@ class AttentionImpl : public torch::nn::Module {
                         const torch::Tensor& positions = {}, KVCache* cache = nullptr, int64_t layer = 0);
   const AttentionOptions& options() const { return options_; }
 
-  torch::nn::Linear q_proj{nullptr}, k_proj{nullptr}, v_proj{nullptr}, out_proj{nullptr};
+  Linear q_proj{nullptr}, k_proj{nullptr}, v_proj{nullptr}, out_proj{nullptr};
 
  private:
   AttentionOptions options_;

@@ -116,7 +116,7 @@ AdaptiveNormImpl::AdaptiveNormImpl(const AdaptiveNormOptions& options) : options
                        "AdaptiveNorm: dim = {}, cond_dim = {}: both must be > 0", options.dim,
                        options.cond_dim);
   const int64_t k = options.with_gate ? 3 : 2;
-  linear = register_module("linear", torch::nn::Linear(options.cond_dim, k * options.dim));
+  linear = register_module("linear", Linear(options.cond_dim, k * options.dim));
   if (options.zero_init) {
     torch::NoGradGuard no_grad;
     linear->weight.zero_();
@@ -327,7 +327,7 @@ AttentionOptions AttentionOptions::resolved() const {
 AttentionImpl::AttentionImpl(const AttentionOptions& options) : options_(options.resolved()) {
   const auto& o = options_;
   const auto linear = [](int64_t in, int64_t out, bool bias) {
-    return torch::nn::Linear(torch::nn::LinearOptions(in, out).bias(bias));
+    return Linear(torch::nn::LinearOptions(in, out).bias(bias));
   };
   q_proj = register_module("q_proj", linear(o.hidden_size, o.num_heads * o.head_dim, o.qkv_bias));
   k_proj = register_module("k_proj", linear(o.hidden_size, o.num_kv_heads * o.head_dim, o.qkv_bias));
@@ -414,11 +414,11 @@ MlpImpl::MlpImpl(const MlpOptions& options) : options_(options) {
                        options_.hidden_features);
   fc1 = register_module(
       "fc1",
-      torch::nn::Linear(
+      Linear(
           torch::nn::LinearOptions(options_.in_features, options_.hidden_features).bias(options_.bias)));
   fc2 = register_module(
       "fc2",
-      torch::nn::Linear(
+      Linear(
           torch::nn::LinearOptions(options_.hidden_features, options_.out_features).bias(options_.bias)));
 }
 
@@ -431,7 +431,7 @@ GatedMlpImpl::GatedMlpImpl(const GatedMlpOptions& options) : options_(options) {
                        "GatedMlp: hidden_size = {}, intermediate_size = {}: both must be > 0",
                        options.hidden_size, options.intermediate_size);
   const auto linear = [&](int64_t in, int64_t out) {
-    return torch::nn::Linear(torch::nn::LinearOptions(in, out).bias(options.bias));
+    return Linear(torch::nn::LinearOptions(in, out).bias(options.bias));
   };
   gate_proj = register_module("gate_proj", linear(options.hidden_size, options.intermediate_size));
   up_proj = register_module("up_proj", linear(options.hidden_size, options.intermediate_size));

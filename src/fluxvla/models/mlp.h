@@ -9,6 +9,7 @@
 #include <cstdint>
 
 #include "fluxvla/models/activation.h"
+#include "fluxvla/models/linear.h"
 
 namespace fluxvla::models {
 
@@ -27,7 +28,7 @@ class MlpImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x);
   const MlpOptions& options() const { return options_; }
 
-  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+  Linear fc1{nullptr}, fc2{nullptr};
 
  private:
   MlpOptions options_;
@@ -48,7 +49,7 @@ class GatedMlpImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x);
   const GatedMlpOptions& options() const { return options_; }
 
-  torch::nn::Linear gate_proj{nullptr}, up_proj{nullptr}, down_proj{nullptr};
+  Linear gate_proj{nullptr}, up_proj{nullptr}, down_proj{nullptr};
 
  private:
   GatedMlpOptions options_;

@@ -11,6 +11,7 @@
 #include <cstdint>
 
 #include "fluxvla/models/activation.h"
+#include "fluxvla/models/linear.h"
 
 namespace fluxvla::models {
 
@@ -77,7 +78,7 @@ class AdaptiveNormImpl : public torch::nn::Module {
   AdaptiveNormOutput forward(const torch::Tensor& x, const torch::Tensor& cond);
   const AdaptiveNormOptions& options() const { return options_; }
 
-  torch::nn::Linear linear{nullptr};
+  Linear linear{nullptr};
 
  private:
   AdaptiveNormOptions options_;

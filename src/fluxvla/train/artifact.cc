@@ -11,6 +11,7 @@
 #include "fluxvla/core/config_io.h"
 #include "fluxvla/core/error.h"
 #include "fluxvla/io/atomic_file_writer.h"
+#include "fluxvla/models/linear.h"
 #include "fluxvla/models/weights.h"
 #include "fluxvla/train/checkpoint_store.h"
 
@@ -72,7 +73,7 @@ void resolve_artifact_paths(ConfigValue* node, const fs::path& dir) {
 }
 
 fs::path export_artifact(const fs::path& run_dir, const std::optional<fs::path>& checkpoint,
-                         const std::optional<fs::path>& out) {
+                         const std::optional<fs::path>& out, bool keep_lora) {
   fs::path ck;
   if (checkpoint) {
     ck = *checkpoint;
@@ -95,10 +96,24 @@ fs::path export_artifact(const fs::path& run_dir, const std::optional<fs::path>&
   fs::remove_all(staging);
   fs::create_directories(staging);
   try {
-    copy_into(ck / "model.safetensors", staging / "model.safetensors");
     copy_into(run_dir / "stats.json", staging / "stats.json");
     copy_into(run_dir / "model_env.json", staging / "model_env.json");
     ConfigValue config = load_yaml_file((run_dir / "config.resolved.yaml").string());
+    // LoRA is merged on export: the artifact holds plain weights and a config without adapters,
+    // so serving pays nothing for them (docs/models.md, "LoRA").
+    nlohmann::json lora_merged;
+    ConfigValue* lora = config.find("model") ? config.find("model")->find("lora") : nullptr;
+    if (!keep_lora && lora != nullptr && lora->find("rank") && lora->find("rank")->as_int() > 0) {
+      const int64_t rank = lora->find("rank")->as_int();
+      const double alpha = lora->find("alpha") ? lora->find("alpha")->as_float() : 16.0;
+      const models::StateDict merged = models::merge_lora_state_dict(
+          models::read_state_dict(ck / "model.safetensors"), alpha / static_cast<double>(rank));
+      models::write_state_dict_safetensors(merged, staging / "model.safetensors");
+      lora_merged = {{"rank", rank}, {"alpha", alpha}};
+      lora->set("rank", ConfigValue::integer(0));
+    } else {
+      copy_into(ck / "model.safetensors", staging / "model.safetensors");
+    }
     int counter = 0;
     bundle_tokenizers(&config, staging, &counter);
     {
@@ -124,6 +139,7 @@ fs::path export_artifact(const fs::path& run_dir, const std::optional<fs::path>&
                 {"dim", env.value("state_dim", 0)},
                 {"history", env.value("state_history", 0)}}},
               {"normalization", "data.transforms in config.resolved.yaml; statistics in stats.json"}};
+    if (!lora_merged.is_null()) m.info["lora_merged"] = lora_merged;
     write_manifest(staging, m);
     for (const auto& e : fs::recursive_directory_iterator(staging)) {
       if (e.is_regular_file()) fsync_path(e.path());

@@ -24,9 +24,14 @@ namespace fluxvla::train {
 
 // `checkpoint`: a checkpoint folder of the run (default: checkpoints/latest). Returns the
 // artifact folder (`out`, default run_dir/artifact), replacing an existing one.
+// LoRA (model.lora.rank > 0): by default the adapters are merged into the weights
+// (models::merge_lora_state_dict) and the artifact's config gets lora.rank 0, so the artifact is a
+// plain model; manifest info "lora_merged" records {rank, alpha}. keep_lora = true copies the
+// adapter weights and config unchanged (to continue fine-tuning the adapters).
 std::filesystem::path export_artifact(const std::filesystem::path& run_dir,
                                       const std::optional<std::filesystem::path>& checkpoint = std::nullopt,
-                                      const std::optional<std::filesystem::path>& out = std::nullopt);
+                                      const std::optional<std::filesystem::path>& out = std::nullopt,
+                                      bool keep_lora = false);
 
 struct Policy {
   std::shared_ptr<models::VLA> model;  // in eval mode, weights loaded strictly

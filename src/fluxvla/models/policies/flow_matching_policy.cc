@@ -6,6 +6,7 @@
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/models/flow_matching.h"
+#include "fluxvla/models/linear.h"
 #include "fluxvla/models/policies/camera_encoder.h"
 #include "fluxvla/models/time_embedding.h"
 #include "fluxvla/models/vla.h"
@@ -125,6 +126,7 @@ struct FlowMatchingPolicyOptions {
   DelayDistribution rtc_delay_distribution = DelayDistribution::kUniform;
   double rtc_delay_temperature = 1.0;
   std::vector<std::string> freeze;
+  LoraOptions lora;
   template <class V>
   void visit(V& v) {
     v.field("width", &width, "Token width of context and flow head.");
@@ -143,6 +145,7 @@ struct FlowMatchingPolicyOptions {
             "Exponential delays: P(d) ~ exp(-d / temperature).");
     v.field("freeze", &freeze,
             "Submodules to freeze: cameras, camera_proj, state_proj, token_embedding, head.");
+    v.field("lora", &lora, "LoRA adapters on linear layers (merged into the weights on artifact export).");
   }
   void validate() const {
     if (width < 1 || depth < 1 || heads < 1 || width % heads != 0) {
@@ -160,10 +163,10 @@ struct FlowMatchingPolicyOptions {
 class CrossAttentionImpl : public torch::nn::Module {
  public:
   CrossAttentionImpl(int64_t width, int64_t heads) : heads_(heads) {
-    q = register_module("q_proj", torch::nn::Linear(width, width));
-    k = register_module("k_proj", torch::nn::Linear(width, width));
-    v = register_module("v_proj", torch::nn::Linear(width, width));
-    o = register_module("out_proj", torch::nn::Linear(width, width));
+    q = register_module("q_proj", Linear(width, width));
+    k = register_module("k_proj", Linear(width, width));
+    v = register_module("v_proj", Linear(width, width));
+    o = register_module("out_proj", Linear(width, width));
   }
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& y, const torch::Tensor& key_mask) {
     const int64_t b = x.size(0), lq = x.size(1), lk = y.size(1), w = x.size(2), hd = w / heads_;
@@ -180,7 +183,7 @@ class CrossAttentionImpl : public torch::nn::Module {
         torch::matmul(torch::softmax(scores, -1), vh).transpose(1, 2).reshape({b, lq, w});
     return o->forward(out);
   }
-  torch::nn::Linear q{nullptr}, k{nullptr}, v{nullptr}, o{nullptr};
+  Linear q{nullptr}, k{nullptr}, v{nullptr}, o{nullptr};
 
  private:
   int64_t heads_;
@@ -195,8 +198,8 @@ class FlowBlockImpl : public torch::nn::Module {
     norm2 = register_module("norm2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})));
     cross_attn = register_module("cross_attn", CrossAttention(width, heads));
     norm3 = register_module("norm3", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})));
-    fc1 = register_module("fc1", torch::nn::Linear(width, 4 * width));
-    fc2 = register_module("fc2", torch::nn::Linear(4 * width, width));
+    fc1 = register_module("fc1", Linear(width, 4 * width));
+    fc2 = register_module("fc2", Linear(4 * width, width));
   }
   torch::Tensor forward(torch::Tensor x, const torch::Tensor& ctx, const torch::Tensor& ctx_mask) {
     const torch::Tensor n1 = norm1->forward(x);
@@ -206,7 +209,7 @@ class FlowBlockImpl : public torch::nn::Module {
   }
   torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr};
   CrossAttention self_attn{nullptr}, cross_attn{nullptr};
-  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+  Linear fc1{nullptr}, fc2{nullptr};
 };
 TORCH_MODULE(FlowBlock);
 
@@ -215,14 +218,14 @@ class FlowHeadImpl : public torch::nn::Module {
  public:
   FlowHeadImpl(int64_t width, int64_t depth, int64_t heads, int64_t horizon, int64_t action_dim)
       : width_(width) {
-    action_in = register_module("action_in", torch::nn::Linear(action_dim, width));
+    action_in = register_module("action_in", Linear(action_dim, width));
     action_position = register_parameter("action_position", torch::randn({horizon, width}) * 0.02);
-    time_mlp1 = register_module("time_mlp1", torch::nn::Linear(width, width));
-    time_mlp2 = register_module("time_mlp2", torch::nn::Linear(width, width));
+    time_mlp1 = register_module("time_mlp1", Linear(width, width));
+    time_mlp2 = register_module("time_mlp2", Linear(width, width));
     blocks = register_module("blocks", torch::nn::ModuleList());
     for (int64_t k = 0; k < depth; ++k) blocks->push_back(FlowBlock(width, heads));
     final_norm = register_module("final_norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})));
-    velocity_out = register_module("velocity_out", torch::nn::Linear(width, action_dim));
+    velocity_out = register_module("velocity_out", Linear(width, action_dim));
   }
   // x [B, H, D], t [B, H], ctx [B, N, W], ctx_mask [B, N] -> velocity [B, H, D]
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& ctx,
@@ -235,7 +238,7 @@ class FlowHeadImpl : public torch::nn::Module {
     for (const auto& blk : *blocks) z = blk->as<FlowBlock>()->forward(z, ctx, ctx_mask);
     return velocity_out->forward(final_norm->forward(z));
   }
-  torch::nn::Linear action_in{nullptr}, time_mlp1{nullptr}, time_mlp2{nullptr}, velocity_out{nullptr};
+  Linear action_in{nullptr}, time_mlp1{nullptr}, time_mlp2{nullptr}, velocity_out{nullptr};
   torch::Tensor action_position;
   torch::nn::ModuleList blocks{nullptr};
   torch::nn::LayerNorm final_norm{nullptr};
@@ -257,11 +260,11 @@ class FlowMatchingPolicy final : public VLA {
       cameras_ = register_module("cameras", torch::nn::ModuleList());
       for (size_t i = 0; i < env_.cameras.size(); ++i) cameras_->push_back(CameraEncoder(o_.conv_channels));
       camera_proj_ = register_module(
-          "camera_proj", torch::nn::Linear(o_.conv_channels.empty() ? 3 : o_.conv_channels.back(), w));
+          "camera_proj", Linear(o_.conv_channels.empty() ? 3 : o_.conv_channels.back(), w));
     }
     if (env_.state_dim > 0) {
       state_proj_ = register_module(
-          "state_proj", torch::nn::Linear(env_.state_dim * std::max<int64_t>(1, env_.state_history), w));
+          "state_proj", Linear(env_.state_dim * std::max<int64_t>(1, env_.state_history), w));
     }
     if (env_.max_prompt_length > 0) {
       if (env_.vocab_size <= 0)
@@ -275,6 +278,7 @@ class FlowMatchingPolicy final : public VLA {
     }
     head_ = register_module("head", FlowHead(w, o_.depth, o_.heads, env_.action_horizon, env_.action_dim));
     freeze(o_.freeze);
+    apply_lora(*this, o_.lora);
   }
 
   std::vector<std::string> freezable_modules() const override {
@@ -406,7 +410,7 @@ class FlowMatchingPolicy final : public VLA {
   Options o_;
   ModelEnv env_;
   torch::nn::ModuleList cameras_{nullptr};
-  torch::nn::Linear camera_proj_{nullptr}, state_proj_{nullptr};
+  Linear camera_proj_{nullptr}, state_proj_{nullptr};
   torch::nn::Embedding token_embedding_{nullptr};
   torch::Tensor token_position_;
   FlowHead head_{nullptr};

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/models/linear.h"
 #include "fluxvla/models/policies/camera_encoder.h"
 #include "fluxvla/models/vla.h"
 
@@ -16,6 +17,7 @@ struct MlpPolicyOptions {
   std::vector<int64_t> conv_channels = {16, 32, 64};
   int64_t token_embedding_dim = 32;
   std::vector<std::string> freeze;
+  LoraOptions lora;
   template <class V>
   void visit(V& v) {
     v.field("hidden", &hidden, "Width of the MLP trunk.");
@@ -24,6 +26,7 @@ struct MlpPolicyOptions {
     v.field("token_embedding_dim", &token_embedding_dim,
             "Prompt token embedding size (0: ignore the prompt).");
     v.field("freeze", &freeze, "Submodules to freeze: cameras, state_proj, token_embedding, trunk.");
+    v.field("lora", &lora, "LoRA adapters on linear layers (merged into the weights on artifact export).");
   }
   void validate() const {
     if (hidden < 1 || depth < 1) throw ConfigError("hidden and depth must be >= 1");
@@ -52,7 +55,7 @@ class MlpPolicy final : public VLA {
     }
     if (env_.state_dim > 0) {
       state_proj_ =
-          register_module("state_proj", torch::nn::Linear(env_.state_dim * env_.state_history, o_.hidden));
+          register_module("state_proj", Linear(env_.state_dim * env_.state_history, o_.hidden));
       features += o_.hidden;
     }
     if (env_.max_prompt_length > 0 && o_.token_embedding_dim > 0) {
@@ -66,12 +69,13 @@ class MlpPolicy final : public VLA {
     trunk_ = register_module("trunk", torch::nn::Sequential());
     int64_t in = features;
     for (int64_t k = 0; k < o_.depth; ++k) {
-      trunk_->push_back(torch::nn::Linear(in, o_.hidden));
+      trunk_->push_back(Linear(in, o_.hidden));
       trunk_->push_back(torch::nn::Functional(torch::relu));
       in = o_.hidden;
     }
-    head_ = register_module("head", torch::nn::Linear(in, env_.action_horizon * env_.action_dim));
+    head_ = register_module("head", Linear(in, env_.action_horizon * env_.action_dim));
     freeze(o_.freeze);
+    apply_lora(*this, o_.lora);
   }
 
   std::vector<std::string> freezable_modules() const override {
@@ -126,10 +130,10 @@ class MlpPolicy final : public VLA {
   Options o_;
   ModelEnv env_;
   torch::nn::ModuleList cameras_{nullptr};
-  torch::nn::Linear state_proj_{nullptr};
+  Linear state_proj_{nullptr};
   torch::nn::Embedding token_embedding_{nullptr};
   torch::nn::Sequential trunk_{nullptr};
-  torch::nn::Linear head_{nullptr};
+  Linear head_{nullptr};
 };
 
 }  // namespace
