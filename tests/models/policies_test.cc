@@ -5,6 +5,8 @@
 // prefix conditioning of the flow family.
 #include <torch/torch.h>
 
+#include <fmt/format.h>
+
 #include "fluxvla/core/config_io.h"
 #include "fluxvla/core/error.h"
 #include "fluxvla/models/flow_matching.h"
@@ -53,6 +55,7 @@ class PolicyFamiliesTest : public testing::FluxvlaTest {
     torch::manual_seed(seed);
     return registry_.build<VLA>(parse_yaml(yaml, "model.yaml"), "model", tiny_env());
   }
+  void overfit_flow(VLA& model);
   Registry registry_;
   testing::TempDir dir_;
 };
@@ -222,7 +225,7 @@ TEST_F(PolicyFamiliesTest, FlowPolicyAcceptance) {
   EXPECT_TRUE(torch::equal(p1, b->predict_action(batch, o)));
   o.rtc_mode = RtcMode::kGuidanceVjp;
   o.prefix_length = 2;
-  FLUXVLA_EXPECT_THROW_WITH(a->predict_action(batch, o), InvalidArgument, "needs prefix_actions [B, 5, D]");
+  FLUXVLA_EXPECT_THROW_WITH(a->predict_action(batch, o), InvalidArgument, "needs prefix_actions [4, 5, 4]");
 }
 
 TEST_F(PolicyFamiliesTest, GuidanceWeightSchedules) {
@@ -311,8 +314,53 @@ TEST_F(PolicyFamiliesTest, FlowPrefixConditioningReturnsExactlyThePrefix) {
   }
 }
 
+TEST_F(PolicyFamiliesTest, AdaLnFlowHeadStartsAsIdentityBlocksAndLearnsTheContext) {
+  auto model = build(
+      "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, conv_channels: [4], time_conditioning: "
+      "adaln}");
+  const auto params = model->named_parameters();
+  ASSERT_NE(params.find("head.blocks.0.norm2.linear.weight"), nullptr);  // adaptive norms, not LayerNorms
+  EXPECT_EQ(params.find("head.blocks.0.norm2.weight"), nullptr);
+  Batch batch = tiny_batch(4, 3);
+  Batch other_image = batch;
+  other_image.tensors["observation.images.top"] = -batch.at("observation.images.top");
+  PredictOptions o;
+  o.noise_seed = 2;
+  {
+    torch::NoGradGuard g;
+    // adaLN-Zero: every gate is 0 at initialization, so the blocks (and with them the context) do
+    // not touch the output yet.
+    EXPECT_TRUE(torch::equal(model->predict_action(batch, o), model->predict_action(other_image, o)));
+  }
+  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(1e-2));
+  for (int step = 0; step < 3; ++step) {
+    opt.zero_grad();
+    model->forward(batch).loss.backward();
+    for (const auto& p : model->named_parameters()) {
+      ASSERT_TRUE(p.value().grad().defined()) << p.key();
+      ASSERT_TRUE(torch::isfinite(p.value().grad()).all().item<bool>()) << p.key();
+    }
+    opt.step();
+  }
+  torch::NoGradGuard g;
+  EXPECT_FALSE(torch::equal(model->predict_action(batch, o), model->predict_action(other_image, o)));
+  FLUXVLA_EXPECT_THROW_WITH(build("{type: FlowMatchingPolicy, time_conditioning: adaLN-zero}"), ConfigError,
+                            "time_conditioning");
+}
+
 TEST_F(PolicyFamiliesTest, FlowPolicyOverfitsATinyBatch) {
-  auto model = build("{type: FlowMatchingPolicy, width: 64, depth: 2, conv_channels: [8], rtc_max_delay: 3}");
+  for (const char* conditioning : {"add", "adaln"}) {
+    SCOPED_TRACE(conditioning);
+    auto model =
+        build(fmt::format("{{type: FlowMatchingPolicy, width: 64, depth: 2, conv_channels: [8], "
+                          "rtc_max_delay: 3, time_conditioning: {}}}",
+                          conditioning));
+    overfit_flow(*model);
+  }
+}
+
+void PolicyFamiliesTest::overfit_flow(VLA& flow) {
+  VLA* model = &flow;
   const Batch batch = tiny_batch(8, 11);
   torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(2e-3));
   double first = 0, last = 0;

@@ -128,11 +128,13 @@ AdaptiveNormOutput AdaptiveNormImpl::forward(const torch::Tensor& x, const torch
   FLUXVLA_THROW_UNLESS((x.dim() == 2 || x.dim() == 3) && x.size(-1) == options_.dim, InvalidArgument,
                        "AdaptiveNorm: x {} must be [B, L, {}] or [B, {}]", sizes_str(x), options_.dim,
                        options_.dim);
-  FLUXVLA_THROW_UNLESS(cond.dim() == 2 && cond.size(0) == x.size(0) && cond.size(1) == options_.cond_dim,
-                       InvalidArgument, "AdaptiveNorm: cond {} must be [{}, {}]", sizes_str(cond), x.size(0),
-                       options_.cond_dim);
+  const bool per_token = cond.dim() == 3 && x.dim() == 3 && cond.size(1) == x.size(1);
+  FLUXVLA_THROW_UNLESS(
+      (cond.dim() == 2 || per_token) && cond.size(0) == x.size(0) && cond.size(-1) == options_.cond_dim,
+      InvalidArgument, "AdaptiveNorm: cond {} must be [{}, {}] or [{}, L, {}] (x {})", sizes_str(cond),
+      x.size(0), options_.cond_dim, x.size(0), options_.cond_dim, sizes_str(x));
   auto modulation = linear(apply_activation(options_.cond_activation, cond));
-  if (x.dim() == 3) modulation = modulation.unsqueeze(1);  // [B, 1, kD]
+  if (x.dim() == 3 && !per_token) modulation = modulation.unsqueeze(1);  // [B, 1, kD]
   const auto parts = modulation.chunk(options_.with_gate ? 3 : 2, -1);
   torch::Tensor normed;
   if (options_.norm == NormKind::kRMSNorm) {
@@ -414,12 +416,10 @@ MlpImpl::MlpImpl(const MlpOptions& options) : options_(options) {
                        options_.hidden_features);
   fc1 = register_module(
       "fc1",
-      Linear(
-          torch::nn::LinearOptions(options_.in_features, options_.hidden_features).bias(options_.bias)));
+      Linear(torch::nn::LinearOptions(options_.in_features, options_.hidden_features).bias(options_.bias)));
   fc2 = register_module(
       "fc2",
-      Linear(
-          torch::nn::LinearOptions(options_.hidden_features, options_.out_features).bias(options_.bias)));
+      Linear(torch::nn::LinearOptions(options_.hidden_features, options_.out_features).bias(options_.bias)));
 }
 
 torch::Tensor MlpImpl::forward(const torch::Tensor& x) {

@@ -63,7 +63,7 @@ struct AdaptiveNormOptions {
 
 struct AdaptiveNormOutput {
   torch::Tensor x;     // norm(x) * (1 + scale) + shift, shape and dtype of the input
-  torch::Tensor gate;  // [B, 1, D] (or [B, D] for 2-d x) when with_gate, else undefined
+  torch::Tensor gate;  // [B, 1, D] ([B, L, D] per token, [B, D] for 2-d x) when with_gate, else undefined
 };
 
 // Adaptive normalization: a linear `linear` maps cond [B, C] to (scale, shift[, gate]), each
@@ -74,7 +74,8 @@ struct AdaptiveNormOutput {
 class AdaptiveNormImpl : public torch::nn::Module {
  public:
   explicit AdaptiveNormImpl(const AdaptiveNormOptions& options);
-  // x [B, L, D] or [B, D]; cond [B, C]. Throws InvalidArgument on shape mismatch.
+  // x [B, L, D] or [B, D]; cond [B, C], or [B, L, C] for per-token conditioning of x [B, L, D]
+  // (e.g. per-position flow times). Throws InvalidArgument on shape mismatch.
   AdaptiveNormOutput forward(const torch::Tensor& x, const torch::Tensor& cond);
   const AdaptiveNormOptions& options() const { return options_; }
 
