@@ -16,4 +16,5 @@ fluxvla_add_library(models
 fluxvla_use_torch(fluxvla_models)
 
 # The VLA contract and the policy families (each family one unit).
-target_sources(fluxvla_models PRIVATE vla.cc policies/flow_matching_policy.cc policies/mlp_policy.cc)
+target_sources(fluxvla_models PRIVATE vla.cc policies/flow_matching_policy.cc policies/mlp_policy.cc
+                                      policies/pi0_policy.cc)

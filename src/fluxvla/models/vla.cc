@@ -10,6 +10,7 @@
 #include "fluxvla/core/text.h"
 #include "fluxvla/models/policies/flow_matching_policy.h"
 #include "fluxvla/models/policies/mlp_policy.h"
+#include "fluxvla/models/policies/pi0_policy.h"
 #include "fluxvla/models/tensor_convert.h"
 
 namespace fluxvla::models {
@@ -135,8 +136,8 @@ void VLA::freeze(const std::vector<std::string>& modules) {
       throw ConfigError(fmt::format("freeze: '{}' is not a freezable module{} (freezable: {})", m,
                                     did_you_mean(m, allowed), allowed.empty() ? "none" : join(allowed)));
     }
-    const auto children = named_children();
-    const auto* child = children.find(m);
+    const auto modules_by_name = named_modules("", /*include_self=*/false);
+    const auto* child = modules_by_name.find(m);
     if (child == nullptr) throw ConfigError(fmt::format("freeze: the model has no submodule '{}'", m));
     for (auto& p : (*child)->parameters()) p.set_requires_grad(false);
   }
@@ -180,6 +181,7 @@ void register_models(Registry& registry) {
       "models");
   register_flow_matching_policy(registry);
   register_mlp_policy(registry);
+  register_pi0_policy(registry);
 }
 
 }  // namespace fluxvla::models

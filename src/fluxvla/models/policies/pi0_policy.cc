@@ -1,0 +1,474 @@
+#include "fluxvla/models/policies/pi0_policy.h"
+
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "fluxvla/core/check.h"
+#include "fluxvla/core/error.h"
+#include "fluxvla/models/action_expert.h"
+#include "fluxvla/models/attention_mask.h"
+#include "fluxvla/models/flow_matching.h"
+#include "fluxvla/models/linear.h"
+#include "fluxvla/models/rotary.h"
+#include "fluxvla/models/time_embedding.h"
+#include "fluxvla/models/vision.h"
+#include "fluxvla/models/vla.h"
+
+namespace fluxvla::models {
+
+// ---- MixtureTransformer (action_expert.h) ------------------------------------------------------
+
+torch::Tensor positions_from_valid(const torch::Tensor& valid) {
+  return (valid.to(torch::kLong).cumsum(1) - 1).clamp_min(0);
+}
+
+ExpertLayerImpl::ExpertLayerImpl(const DecoderLayerOptions& vlm, const ActionExpertOptions& expert) {
+  AttentionOptions attention;
+  attention.hidden_size = expert.hidden_size;
+  attention.num_heads = vlm.num_heads;
+  attention.num_kv_heads = vlm.num_kv_heads;
+  attention.head_dim = vlm.head_dim > 0 ? vlm.head_dim : vlm.hidden_size / vlm.num_heads;
+  attention.qkv_bias = vlm.qkv_bias;
+  attention.rope_theta = vlm.rope_theta;
+  self_attn = register_module("self_attn", Attention(attention));
+  mlp = register_module(
+      "mlp", GatedMlp(GatedMlpOptions{expert.hidden_size, expert.intermediate_size, vlm.activation, false}));
+  if (expert.cond_dim > 0) {
+    AdaptiveNormOptions o;
+    o.dim = expert.hidden_size;
+    o.cond_dim = expert.cond_dim;
+    o.norm = NormKind::kRMSNorm;
+    o.eps = vlm.rms_norm_eps;
+    o.with_gate = true;
+    input_adaptive_norm = register_module("input_layernorm", AdaptiveNorm(o));
+    post_attention_adaptive_norm = register_module("post_attention_layernorm", AdaptiveNorm(o));
+  } else {
+    const RMSNormOptions norm{expert.hidden_size, vlm.rms_norm_eps, vlm.norm_scale};
+    input_layernorm = register_module("input_layernorm", RMSNorm(norm));
+    post_attention_layernorm = register_module("post_attention_layernorm", RMSNorm(norm));
+  }
+}
+
+std::pair<torch::Tensor, torch::Tensor> ExpertLayerImpl::norm(bool second, const torch::Tensor& x,
+                                                              const torch::Tensor& cond) {
+  if (input_adaptive_norm) {
+    FLUXVLA_THROW_UNLESS(cond.defined(), InvalidArgument, "expert layer: adaptive norms need a condition");
+    AdaptiveNormOutput n = (second ? post_attention_adaptive_norm : input_adaptive_norm)->forward(x, cond);
+    return {n.x, n.gate};
+  }
+  return {(second ? post_attention_layernorm : input_layernorm)->forward(x), torch::Tensor()};
+}
+
+std::pair<torch::Tensor, torch::Tensor> ExpertLayerImpl::pre_attention(const torch::Tensor& x,
+                                                                       const torch::Tensor& cond) {
+  return norm(false, x, cond);
+}
+
+torch::Tensor ExpertLayerImpl::post_attention(const torch::Tensor& x, const torch::Tensor& attention_out,
+                                              const torch::Tensor& attention_gate,
+                                              const torch::Tensor& cond) {
+  const torch::Tensor h = x + (attention_gate.defined() ? attention_gate * attention_out : attention_out);
+  const auto [n, gate] = norm(true, h, cond);
+  const torch::Tensor m = mlp(n);
+  return h + (gate.defined() ? gate * m : m);
+}
+
+torch::Tensor ExpertLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& cond,
+                                       const torch::Tensor& mask, const torch::Tensor& positions,
+                                       KVCache* cache, int64_t layer) {
+  const auto [n, gate] = pre_attention(x, cond);
+  return post_attention(x, self_attn(n, mask, positions, cache, layer), gate, cond);
+}
+
+MixtureTransformerImpl::MixtureTransformerImpl(const DecoderModelOptions& vlm_options,
+                                               const ActionExpertOptions& expert_options)
+    : vlm_options_(vlm_options), expert_options_(expert_options) {
+  FLUXVLA_THROW_UNLESS(expert_options.hidden_size > 0 && expert_options.intermediate_size > 0,
+                       InvalidArgument, "action expert: hidden_size {} and intermediate_size {} must be > 0",
+                       expert_options.hidden_size, expert_options.intermediate_size);
+  vlm = register_module("vlm", DecoderModel(vlm_options));
+  expert_holder_ = register_module("expert", std::make_shared<torch::nn::Module>());
+  expert = expert_holder_->register_module("layers", torch::nn::ModuleList());
+  for (int64_t i = 0; i < vlm_options.num_layers; ++i)
+    expert->push_back(ExpertLayer(vlm_options.layer, expert_options));
+  if (expert_options.cond_dim > 0) {
+    AdaptiveNormOptions o;
+    o.dim = expert_options.hidden_size;
+    o.cond_dim = expert_options.cond_dim;
+    o.norm = NormKind::kRMSNorm;
+    o.eps = vlm_options.layer.rms_norm_eps;
+    expert_adaptive_norm = expert_holder_->register_module("norm", AdaptiveNorm(o));
+  } else {
+    expert_norm = expert_holder_->register_module(
+        "norm", RMSNorm(RMSNormOptions{expert_options.hidden_size, vlm_options.layer.rms_norm_eps,
+                                       vlm_options.layer.norm_scale}));
+  }
+}
+
+KVCache MixtureTransformerImpl::encode_prefix(const torch::Tensor& prefix,
+                                              const torch::Tensor& prefix_valid) {
+  const int64_t b = prefix.size(0), p = prefix.size(1);
+  KVCache cache(vlm_options_.num_layers);
+  const torch::Tensor mask =
+      make_attention_mask(prefix_valid, b, p, p, AttentionMaskOptions{AttentionPattern::kBidirectional});
+  vlm->forward(prefix, mask, positions_from_valid(prefix_valid), &cache);
+  return cache;
+}
+
+torch::Tensor MixtureTransformerImpl::suffix_mask(const torch::Tensor& prefix_valid,
+                                                  const torch::Tensor& suffix_block_starts, int64_t s) const {
+  FLUXVLA_THROW_UNLESS(
+      suffix_block_starts.dim() == 1 && suffix_block_starts.size(0) == s &&
+          suffix_block_starts[0].item<int64_t>() != 0,
+      InvalidArgument,
+      "action expert: suffix_block_starts must be [{}] and open a block at 0 (the prefix never "
+      "attends to the suffix)",
+      s);
+  const int64_t b = prefix_valid.size(0), p = prefix_valid.size(1);
+  const torch::Tensor padding =
+      torch::cat({prefix_valid.to(torch::kBool), torch::ones({b, s}, torch::kBool)}, 1);
+  const torch::Tensor starts =
+      torch::cat({torch::zeros({p}, torch::kLong), suffix_block_starts.to(torch::kLong)});
+  return make_block_attention_mask(padding, starts, s);
+}
+
+torch::Tensor MixtureTransformerImpl::suffix_positions(const torch::Tensor& prefix_valid, int64_t s) const {
+  return prefix_valid.to(torch::kLong).sum(1, /*keepdim=*/true) + torch::arange(s, torch::kLong).unsqueeze(0);
+}
+
+torch::Tensor MixtureTransformerImpl::final_norm(const torch::Tensor& x, const torch::Tensor& cond) {
+  return expert_adaptive_norm ? expert_adaptive_norm->forward(x, cond).x : expert_norm->forward(x);
+}
+
+torch::Tensor MixtureTransformerImpl::decode_suffix(const torch::Tensor& suffix, const torch::Tensor& cond,
+                                                    const torch::Tensor& prefix_valid,
+                                                    const torch::Tensor& suffix_block_starts,
+                                                    KVCache& cache) {
+  const int64_t s = suffix.size(1);
+  FLUXVLA_THROW_UNLESS(
+      cache.num_layers() == vlm_options_.num_layers && cache.length(0) == prefix_valid.size(1),
+      InvalidArgument, "action expert: the cache holds {} positions of {} layers, the prefix {} of {}",
+      cache.length(0), cache.num_layers(), prefix_valid.size(1), vlm_options_.num_layers);
+  const KVCacheMode mode = cache.mode();
+  cache.set_mode(KVCacheMode::kReadOnly);
+  const torch::Tensor mask = suffix_mask(prefix_valid, suffix_block_starts, s);
+  const torch::Tensor positions = suffix_positions(prefix_valid, s);
+  torch::Tensor h = suffix;
+  for (int64_t i = 0; i < vlm_options_.num_layers; ++i) {
+    h = expert[static_cast<size_t>(i)]->as<ExpertLayer>()->forward(h, cond, mask, positions, &cache, i);
+  }
+  cache.set_mode(mode);
+  return final_norm(h, cond);
+}
+
+torch::Tensor MixtureTransformerImpl::forward_joint(const torch::Tensor& prefix,
+                                                    const torch::Tensor& prefix_valid,
+                                                    const torch::Tensor& suffix, const torch::Tensor& cond,
+                                                    const torch::Tensor& suffix_block_starts) {
+  const int64_t b = prefix.size(0), p = prefix.size(1), s = suffix.size(1);
+  const DecoderLayerOptions& lo = vlm_options_.layer;
+  const int64_t heads = lo.num_heads, kv_heads = lo.num_kv_heads > 0 ? lo.num_kv_heads : lo.num_heads;
+  const int64_t head_dim = lo.head_dim > 0 ? lo.head_dim : lo.hidden_size / lo.num_heads;
+  // Full mask [B, P + S, P + S]: the prefix rows from the block form too (all prefix flags 0).
+  const torch::Tensor padding =
+      torch::cat({prefix_valid.to(torch::kBool), torch::ones({b, s}, torch::kBool)}, 1);
+  const torch::Tensor starts =
+      torch::cat({torch::zeros({p}, torch::kLong), suffix_block_starts.to(torch::kLong)});
+  const torch::Tensor bias =
+      attention_bias_from_mask(make_block_attention_mask(padding, starts, p + s), prefix.scalar_type());
+  const torch::Tensor positions = positions_from_valid(padding);
+  const RotaryEmbedding rotary(RotaryOptions{head_dim, lo.rope_theta});
+  const auto [cos, sin] = rotary.cos_sin(positions, prefix.scalar_type());
+  auto heads_of = [&](const torch::Tensor& t, int64_t n) {
+    return t.view({b, t.size(1), n, head_dim}).transpose(1, 2);
+  };
+  torch::Tensor hp = prefix, hs = suffix;
+  for (int64_t i = 0; i < vlm_options_.num_layers; ++i) {
+    auto vl = vlm->layers[static_cast<size_t>(i)]->as<DecoderLayer>();
+    auto el = expert[static_cast<size_t>(i)]->as<ExpertLayer>();
+    const torch::Tensor np = vl->input_layernorm(hp);
+    const auto [ns, gate] = el->pre_attention(hs, cond);
+    torch::Tensor q = torch::cat(
+        {heads_of(vl->self_attn->q_proj(np), heads), heads_of(el->self_attn->q_proj(ns), heads)}, 2);
+    torch::Tensor k = torch::cat(
+        {heads_of(vl->self_attn->k_proj(np), kv_heads), heads_of(el->self_attn->k_proj(ns), kv_heads)}, 2);
+    const torch::Tensor v = torch::cat(
+        {heads_of(vl->self_attn->v_proj(np), kv_heads), heads_of(el->self_attn->v_proj(ns), kv_heads)}, 2);
+    q = apply_rotary(q, cos, sin);
+    k = apply_rotary(k, cos, sin);
+    const double scale =
+        vl->self_attn->options().scale.value_or(1.0 / std::sqrt(static_cast<double>(head_dim)));
+    const torch::Tensor out =
+        dot_product_attention(q, k, v, bias, scale).transpose(1, 2).reshape({b, p + s, heads * head_dim});
+    const torch::Tensor hp_mid = hp + vl->self_attn->out_proj(out.narrow(1, 0, p));
+    hp = hp_mid + vl->mlp(vl->post_attention_layernorm(hp_mid));
+    hs = el->post_attention(hs, el->self_attn->out_proj(out.narrow(1, p, s)), gate, cond);
+  }
+  return final_norm(hs, cond);
+}
+
+// ---- Pi0Policy --------------------------------------------------------------------------------
+
+namespace {
+
+enum class Pi0Variant { kPi0, kPi05 };
+
+}  // namespace
+}  // namespace fluxvla::models
+
+namespace fluxvla {
+template <>
+struct EnumTraits<models::Pi0Variant> {
+  static std::vector<std::pair<models::Pi0Variant, std::string_view>> names() {
+    return {{models::Pi0Variant::kPi0, "pi0"}, {models::Pi0Variant::kPi05, "pi05"}};
+  }
+};
+}  // namespace fluxvla
+
+namespace fluxvla::models {
+namespace {
+
+struct Pi0PolicyOptions {
+  Pi0Variant variant = Pi0Variant::kPi0;
+  std::string decoder_family = "gemma";
+  int64_t width = 64;
+  int64_t depth = 2;
+  int64_t heads = 4;
+  int64_t kv_heads = 1;
+  int64_t head_dim = 16;
+  int64_t intermediate_size = 128;
+  int64_t expert_width = 32;
+  int64_t expert_intermediate_size = 64;
+  int64_t patch_size = 4;
+  int64_t vision_width = 32;
+  int64_t vision_depth = 1;
+  int64_t vision_heads = 2;
+  FlowOptions flow;
+  std::vector<std::string> freeze;
+  LoraOptions lora;
+
+  template <class V>
+  void visit(V& v) {
+    v.field("variant", &variant,
+            "pi0: a state token in the suffix, time mixed into each action token by an MLP; pi05: no "
+            "state token (give the state in the prompt: PromptTemplate style task_state), time through "
+            "adaptive RMSNorm (adaRMS) in every expert layer.");
+    v.field("decoder_family", &decoder_family, "VLM and expert layer convention: gemma | llama | qwen2.");
+    v.field("width", &width, "VLM hidden size (image and language tokens).");
+    v.field("depth", &depth, "Layers of the VLM and of the action expert (shared attention per layer).");
+    v.field("heads", &heads, "Attention heads of both (queries).");
+    v.field("kv_heads", &kv_heads, "Key / value heads of both (1: multi-query, as Gemma 2B).");
+    v.field("head_dim", &head_dim, "Head size of both (the experts' keys must share one space).");
+    v.field("intermediate_size", &intermediate_size, "VLM gated-MLP size.");
+    v.field("expert_width", &expert_width, "Action-expert hidden size.");
+    v.field("expert_intermediate_size", &expert_intermediate_size, "Action-expert gated-MLP size.");
+    v.field("patch_size", &patch_size, "SigLIP patch size (the image side must be a multiple).");
+    v.field("vision_width", &vision_width, "SigLIP hidden size.");
+    v.field("vision_depth", &vision_depth, "SigLIP encoder layers.");
+    v.field("vision_heads", &vision_heads, "SigLIP attention heads.");
+    flow.visit_fields(v, /*with_convention=*/false);
+    v.field("freeze", &freeze,
+            "Submodules to freeze: vision, projector, transformer.vlm, transformer.expert, and the "
+            "suffix projections.");
+    v.field("lora", &lora, "LoRA adapters on linear layers (merged into the weights on artifact export).");
+  }
+  void validate() const {
+    try {
+      decoder_family_from_name(decoder_family);
+    } catch (const InvalidArgument& e) {
+      throw ConfigError(fmt::format("decoder_family: {}", e.what()));
+    }
+    for (const auto& [name, value] : {std::pair{"width", width},
+                                      {"depth", depth},
+                                      {"heads", heads},
+                                      {"kv_heads", kv_heads},
+                                      {"head_dim", head_dim},
+                                      {"intermediate_size", intermediate_size},
+                                      {"expert_width", expert_width},
+                                      {"expert_intermediate_size", expert_intermediate_size},
+                                      {"patch_size", patch_size},
+                                      {"vision_width", vision_width},
+                                      {"vision_depth", vision_depth},
+                                      {"vision_heads", vision_heads}}) {
+      if (value < 1) throw ConfigError(fmt::format("{}: {} must be >= 1", name, value));
+    }
+    if (heads % kv_heads != 0)
+      throw ConfigError(fmt::format("heads {} must be a multiple of kv_heads {}", heads, kv_heads));
+    if (vision_width % vision_heads != 0)
+      throw ConfigError(
+          fmt::format("vision_width {} must be a multiple of vision_heads {}", vision_width, vision_heads));
+    flow.validate();
+  }
+};
+
+class Pi0Policy final : public VLA {
+ public:
+  using Options = Pi0PolicyOptions;
+  Pi0Policy(Options o, const ModelEnv& env) : o_(std::move(o)), env_(env) {
+    o_.flow.convention = FlowConvention::kPi0;
+    if (env_.action_dim <= 0 || env_.action_horizon <= 0)
+      throw ConfigError("Pi0Policy needs an action chunk (data: action_horizon > 0)");
+    const bool pi05 = o_.variant == Pi0Variant::kPi05;
+    const bool has_prompt = env_.max_prompt_length > 0;
+    if (has_prompt && env_.vocab_size <= 0)
+      throw ConfigError("Pi0Policy: the prompt needs a tokenizer vocabulary size");
+    if (env_.cameras.empty() && !has_prompt)
+      throw ConfigError(
+          "Pi0Policy: the prefix needs cameras or a prompt (lang.tokens); the batch has neither");
+    const int64_t w = o_.width, we = o_.expert_width;
+    if (!env_.cameras.empty()) {
+      if (env_.image_height != env_.image_width || env_.image_height % o_.patch_size != 0) {
+        throw ConfigError(
+            fmt::format("Pi0Policy: images are {}x{}; the SigLIP tower needs square images with a side that "
+                        "patch_size {} "
+                        "divides (add or change data ResizeImages)",
+                        env_.image_height, env_.image_width, o_.patch_size));
+      }
+      VisionTransformerOptions vo;
+      vo.hidden_size = o_.vision_width;
+      vo.intermediate_size = 4 * o_.vision_width;
+      vo.num_layers = o_.vision_depth;
+      vo.num_heads = o_.vision_heads;
+      vo.image_size = env_.image_height;
+      vo.patch_size = o_.patch_size;
+      vision_ = register_module("vision", VisionTransformer(vo));
+      projector_ = register_module("projector", Linear(o_.vision_width, w));
+    }
+    DecoderModelOptions dm;
+    dm.vocab_size = has_prompt ? env_.vocab_size : 1;
+    dm.num_layers = o_.depth;
+    dm.layer.hidden_size = w;
+    dm.layer.intermediate_size = o_.intermediate_size;
+    dm.layer.num_heads = o_.heads;
+    dm.layer.num_kv_heads = o_.kv_heads;
+    dm.layer.head_dim = o_.head_dim;
+    dm.apply_family(decoder_family_from_name(o_.decoder_family));
+    ActionExpertOptions eo{we, o_.expert_intermediate_size, pi05 ? we : 0};
+    transformer_ = register_module("transformer", MixtureTransformer(dm, eo));
+    if (!has_prompt) transformer_->vlm->embed_tokens->weight.set_requires_grad(false);  // never used
+    if (!pi05 && env_.state_dim > 0) {
+      state_proj_ = register_module("state_proj",
+                                    Linear(env_.state_dim * std::max<int64_t>(1, env_.state_history), we));
+    }
+    action_in_proj_ = register_module("action_in_proj", Linear(env_.action_dim, we));
+    if (pi05) {
+      time_mlp_in_ = register_module("time_mlp_in", Linear(we, we));
+      time_mlp_out_ = register_module("time_mlp_out", Linear(we, we));
+    } else {
+      action_time_mlp_in_ = register_module("action_time_mlp_in", Linear(2 * we, we));
+      action_time_mlp_out_ = register_module("action_time_mlp_out", Linear(we, we));
+    }
+    action_out_proj_ = register_module("action_out_proj", Linear(we, env_.action_dim));
+    // Suffix blocks: [state: 1] [first action: 1, other actions: 0].
+    std::vector<int64_t> starts;
+    if (state_proj_) starts.push_back(1);
+    starts.push_back(1);
+    for (int64_t i = 1; i < env_.action_horizon; ++i) starts.push_back(0);
+    suffix_block_starts_ = torch::tensor(starts, torch::kLong);
+    freeze(o_.freeze);
+    apply_lora(*this, o_.lora);
+  }
+
+  std::vector<std::string> freezable_modules() const override {
+    std::vector<std::string> out;
+    for (const auto& c : named_children()) {
+      if (c.key() == "transformer") {
+        out.push_back("transformer.vlm");
+        out.push_back("transformer.expert");
+      } else {
+        out.push_back(c.key());
+      }
+    }
+    return out;
+  }
+  std::vector<std::string> wrap_units() const override {
+    return {"vision.encoder.layers.*", "transformer.vlm.layers.*", "transformer.expert.layers.*"};
+  }
+
+  ForwardOutput forward(const Batch& batch) override {
+    const torch::Tensor a = batch.at("action").to(torch::kFloat32);
+    if (a.dim() != 3 || a.size(1) != env_.action_horizon || a.size(2) != env_.action_dim) {
+      throw InvalidArgument(fmt::format("Pi0Policy: batch 'action' is [{}], built for [B, {}, {}]",
+                                        fmt::join(a.sizes(), ", "), env_.action_horizon, env_.action_dim));
+    }
+    const auto [prefix, valid] = embed_prefix(batch);
+    KVCache cache = transformer_->encode_prefix(prefix, valid);
+    const FlowTrainingSample sample = flow_training_sample(a, o_.flow);
+    return flow_matching_loss(velocity(batch, sample.x, sample.t, valid, cache), sample, batch);
+  }
+
+  torch::Tensor predict_action(const Batch& batch, const PredictOptions& options) override {
+    torch::NoGradGuard no_grad;
+    const auto [prefix, valid] = embed_prefix(batch);
+    KVCache cache = transformer_->encode_prefix(prefix, valid);  // once; every step reads it
+    const VelocityFn v = [&](const torch::Tensor& x, const torch::Tensor& t) {
+      return velocity(batch, x, t, valid, cache);
+    };
+    return flow_sample_actions(v, prefix.size(0), env_.action_horizon, env_.action_dim, o_.flow.num_steps,
+                               FlowConvention::kPi0, options, "Pi0Policy");
+  }
+
+ private:
+  // Image tokens (all cameras and frames through one SigLIP tower) then language tokens.
+  std::pair<torch::Tensor, torch::Tensor> embed_prefix(const Batch& batch) {
+    std::vector<torch::Tensor> tokens, valid;
+    for (const std::string& cam : env_.cameras) {
+      const torch::Tensor img = batch.at(cam).to(torch::kFloat32);  // [B, T, 3, H, W]
+      const int64_t b = img.size(0);
+      const torch::Tensor f = projector_(vision_(img.flatten(0, 1)));  // [B*T, N, W]
+      tokens.push_back(f.reshape({b, -1, o_.width}));
+      valid.push_back(torch::ones({b, tokens.back().size(1)}, torch::kBool));
+    }
+    if (env_.max_prompt_length > 0) {
+      const torch::Tensor ids = batch.at("lang.tokens").to(torch::kLong);
+      tokens.push_back(transformer_->vlm->embed(ids));
+      valid.push_back(batch.has("lang.mask") ? batch.at("lang.mask").to(torch::kBool)
+                                             : torch::ones(ids.sizes(), torch::kBool));
+    }
+    return {torch::cat(tokens, 1), torch::cat(valid, 1)};
+  }
+
+  // Velocity [B, H, D_a] of noisy actions x [B, H, D_a] at times t [B, H].
+  torch::Tensor velocity(const Batch& batch, const torch::Tensor& x, const torch::Tensor& t,
+                         const torch::Tensor& valid, KVCache& cache) {
+    const int64_t b = x.size(0), h = x.size(1), we = o_.expert_width;
+    const torch::Tensor te =
+        sinusoidal_embedding(t.reshape({-1}), SinusoidalEmbeddingOptions::pi0(we)).view({b, h, we});
+    const torch::Tensor actions = action_in_proj_(x);
+    torch::Tensor suffix, cond;
+    if (time_mlp_in_) {
+      cond = torch::silu(time_mlp_out_(torch::silu(time_mlp_in_(te))));
+      suffix = actions;
+    } else {
+      suffix = action_time_mlp_out_(torch::silu(action_time_mlp_in_(torch::cat({actions, te}, -1))));
+    }
+    if (state_proj_) {
+      const torch::Tensor state = state_proj_(batch.at("observation.state").to(torch::kFloat32).flatten(1));
+      suffix = torch::cat({state.unsqueeze(1), suffix}, 1);
+    }
+    const torch::Tensor out = transformer_->decode_suffix(suffix, cond, valid, suffix_block_starts_, cache);
+    return action_out_proj_(out.narrow(1, out.size(1) - h, h));
+  }
+
+  Options o_;
+  ModelEnv env_;
+  VisionTransformer vision_{nullptr};
+  Linear projector_{nullptr};
+  MixtureTransformer transformer_{nullptr};
+  Linear state_proj_{nullptr}, action_in_proj_{nullptr}, action_out_proj_{nullptr};
+  Linear time_mlp_in_{nullptr}, time_mlp_out_{nullptr}, action_time_mlp_in_{nullptr},
+      action_time_mlp_out_{nullptr};
+  torch::Tensor suffix_block_starts_;
+};
+
+}  // namespace
+
+void register_pi0_policy(Registry& registry) {
+  registry.add<VLA, Pi0Policy>(
+      "Pi0Policy",
+      "VLM + action expert (pi0 / pi0.5): SigLIP + Gemma-style prefix cached once, an action expert "
+      "that attends to it; flow matching (clean at t=0), RTC, adaRMS time conditioning for pi05.");
+}
+
+}  // namespace fluxvla::models
