@@ -348,6 +348,40 @@ TEST_F(PolicyFamiliesTest, AdaLnFlowHeadStartsAsIdentityBlocksAndLearnsTheContex
                             "time_conditioning");
 }
 
+TEST_F(PolicyFamiliesTest, PerEmbodimentLayersAreSelectedBySampleSource) {
+  auto model = build(
+      "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, conv_channels: [4], embodiments: [arm, "
+      "humanoid]}");
+  const auto params = model->named_parameters();
+  EXPECT_EQ(params["state_proj.weight"].sizes(), (std::vector<int64_t>{2, 6, 32}));  // [E, in, out]
+  EXPECT_EQ(params["head.action_in.weight"].sizes(), (std::vector<int64_t>{2, 4, 32}));
+  EXPECT_EQ(params["head.velocity_out.weight"].sizes(), (std::vector<int64_t>{2, 32, 4}));
+  Batch batch = tiny_batch(3, 2);
+  batch.strings["source"] = {"arm", "humanoid", "arm"};
+  model->forward(batch).loss.backward();
+  for (const auto& p : model->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_TRUE(torch::isfinite(p.value().grad()).all().item<bool>()) << p.key();
+  }
+  PredictOptions o;
+  o.noise_seed = 4;
+  torch::NoGradGuard g;
+  const torch::Tensor before = model->predict_action(batch, o);
+  for (const char* name : {"state_proj.weight", "head.action_in.weight", "head.velocity_out.weight"}) {
+    params[name][1].normal_();  // only the humanoid's weights
+  }
+  const torch::Tensor after = model->predict_action(batch, o);
+  EXPECT_TRUE(torch::equal(before.select(0, 0), after.select(0, 0)));
+  EXPECT_TRUE(torch::equal(before.select(0, 2), after.select(0, 2)));
+  EXPECT_FALSE(torch::allclose(before.select(0, 1), after.select(0, 1)));
+  batch.strings["source"] = {"arm", "quadruped", "arm"};
+  FLUXVLA_EXPECT_THROW_WITH(model->predict_action(batch, o), InvalidArgument, "'quadruped'", "arm, humanoid");
+  batch.strings.erase("source");
+  FLUXVLA_EXPECT_THROW_WITH(model->predict_action(batch, o), InvalidArgument, "'source'");
+  FLUXVLA_EXPECT_THROW_WITH(build("{type: FlowMatchingPolicy, embodiments: [arm, arm]}"), ConfigError,
+                            "'arm' is listed twice");
+}
+
 TEST_F(PolicyFamiliesTest, FlowPolicyOverfitsATinyBatch) {
   for (const char* conditioning : {"add", "adaln"}) {
     SCOPED_TRACE(conditioning);

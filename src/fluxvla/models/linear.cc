@@ -68,6 +68,36 @@ void LinearImpl::merge_lora() {
   if (bias.defined()) bias.set_requires_grad(bias_was_trainable_);
 }
 
+CategoryLinearImpl::CategoryLinearImpl(int64_t categories, int64_t in, int64_t out) {
+  if (categories < 1 || in < 1 || out < 1) {
+    throw InvalidArgument(
+        fmt::format("CategoryLinear: categories {}, in {}, out {} must be >= 1", categories, in, out));
+  }
+  weight = register_parameter("weight", torch::randn({categories, in, out}) * 0.02);
+  bias = register_parameter("bias", torch::zeros({categories, out}));
+}
+
+torch::Tensor CategoryLinearImpl::forward(const torch::Tensor& x, const torch::Tensor& categories) {
+  const int64_t e = weight.size(0), in = weight.size(1), out = weight.size(2);
+  if (x.dim() < 2 || x.size(-1) != in || categories.dim() != 1 || categories.size(0) != x.size(0)) {
+    throw InvalidArgument(
+        fmt::format("CategoryLinear: x [{}] must be [B, ..., {}] with categories [B] (got [{}])",
+                    fmt::join(x.sizes(), ", "), in, fmt::join(categories.sizes(), ", ")));
+  }
+  const torch::Tensor c = categories.to(torch::kLong);
+  if (c.numel() > 0 && (c.min().item<int64_t>() < 0 || c.max().item<int64_t>() >= e)) {
+    throw InvalidArgument(
+        fmt::format("CategoryLinear: category {} outside [0, {})",
+                    c.min().item<int64_t>() < 0 ? c.min().item<int64_t>() : c.max().item<int64_t>(), e));
+  }
+  const int64_t b = x.size(0);
+  const torch::Tensor flat = x.reshape({b, -1, in});                    // [B, N, in]
+  const torch::Tensor y = torch::bmm(flat, weight.index_select(0, c));  // [B, N, out]
+  std::vector<int64_t> shape(x.sizes().begin(), x.sizes().end());
+  shape.back() = out;
+  return (y + bias.index_select(0, c).unsqueeze(1)).reshape(shape);
+}
+
 namespace {
 
 bool is_plain_name(const std::string& target) {

@@ -74,6 +74,22 @@ class LinearImpl : public torch::nn::LinearImpl {
 };
 TORCH_MODULE(Linear);
 
+// Per-category linear layer (GR00T's CategorySpecificLinear: one weight set per embodiment):
+//   y[b] = x[b] W[c_b] + bias[c_b]
+// Parameters: weight [E, in, out] (note: input-major, as GR00T), bias [E, out]; initialized as
+// GR00T: weight 0.02 * N(0, 1), bias 0. forward(x [B, ..., in], categories [B] int64 in [0, E))
+// -> [B, ..., out]; throws InvalidArgument on a category out of range (naming it) or a shape
+// mismatch.
+class CategoryLinearImpl : public torch::nn::Module {
+ public:
+  CategoryLinearImpl(int64_t categories, int64_t in_features, int64_t out_features);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& categories);
+  int64_t num_categories() const { return weight.size(0); }
+
+  torch::Tensor weight, bias;
+};
+TORCH_MODULE(CategoryLinear);
+
 // Adds an adapter to every models::Linear under `root` that a target selects. Returns the adapted
 // module names (sorted as named_modules()). Throws ConfigError when a target selects no linear
 // layer (listing some of the module's linear layer names) or selects a module that is not a

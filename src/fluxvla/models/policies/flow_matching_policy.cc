@@ -39,6 +39,7 @@ struct FlowMatchingPolicyOptions {
   int64_t heads = 4;
   std::vector<int64_t> conv_channels = {16, 32};
   TimeConditioning time_conditioning = TimeConditioning::kAdd;
+  std::vector<std::string> embodiments;
   FlowOptions flow;
   std::vector<std::string> freeze;
   LoraOptions lora;
@@ -51,6 +52,10 @@ struct FlowMatchingPolicyOptions {
     v.field("time_conditioning", &time_conditioning,
             "add: the time embedding is added to the action tokens; adaln: every block's norms are "
             "modulated by it (adaptive LayerNorm with zero-initialized scale / shift / gate, GR00T's DiT).");
+    v.field("embodiments", &embodiments,
+            "Two or more: per-embodiment state encoder, action encoder and velocity decoder (GR00T's "
+            "category-specific layers), selected by each sample's `source` (its stats_group); empty: "
+            "shared.");
     flow.visit_fields(v);
     v.field("freeze", &freeze,
             "Submodules to freeze: cameras, camera_proj, state_proj, token_embedding, head.");
@@ -62,6 +67,33 @@ struct FlowMatchingPolicyOptions {
           fmt::format("width {} must be a positive multiple of heads {}; depth >= 1", width, heads));
     }
     flow.validate();
+    for (size_t i = 0; i < embodiments.size(); ++i) {
+      for (size_t j = 0; j < i; ++j) {
+        if (embodiments[i] == embodiments[j])
+          throw ConfigError(fmt::format("embodiments: '{}' is listed twice", embodiments[i]));
+      }
+    }
+  }
+};
+
+// A Linear, or a CategoryLinear with one weight set per embodiment (two or more), registered on
+// `owner` under one name either way (so `state_proj.weight` names the layer in both cases).
+struct EmbodimentLinear {
+  Linear shared{nullptr};
+  CategoryLinear per_embodiment{nullptr};
+
+  void create(torch::nn::Module& owner, const std::string& name, int64_t embodiments, int64_t in,
+              int64_t out) {
+    if (embodiments > 1) {
+      per_embodiment = owner.register_module(name, CategoryLinear(embodiments, in, out));
+    } else {
+      shared = owner.register_module(name, Linear(in, out));
+    }
+  }
+  explicit operator bool() const { return static_cast<bool>(shared) || static_cast<bool>(per_embodiment); }
+  // x [B, ..., in]; embodiment [B] int64 (unused when shared).
+  torch::Tensor operator()(const torch::Tensor& x, const torch::Tensor& embodiment) {
+    return shared ? shared->forward(x) : per_embodiment->forward(x, embodiment);
   }
 };
 
@@ -150,9 +182,9 @@ TORCH_MODULE(FlowBlock);
 class FlowHeadImpl : public torch::nn::Module {
  public:
   FlowHeadImpl(int64_t width, int64_t depth, int64_t heads, int64_t horizon, int64_t action_dim,
-               bool adaptive)
+               bool adaptive, int64_t embodiments)
       : width_(width), adaptive_(adaptive) {
-    action_in = register_module("action_in", Linear(action_dim, width));
+    action_in.create(*this, "action_in", embodiments, action_dim, width);
     action_position = register_parameter("action_position", torch::randn({horizon, width}) * 0.02);
     time_mlp1 = register_module("time_mlp1", Linear(width, width));
     time_mlp2 = register_module("time_mlp2", Linear(width, width));
@@ -169,23 +201,25 @@ class FlowHeadImpl : public torch::nn::Module {
     } else {
       final_norm = register_module("final_norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})));
     }
-    velocity_out = register_module("velocity_out", Linear(width, action_dim));
+    velocity_out.create(*this, "velocity_out", embodiments, width, action_dim);
   }
-  // x [B, H, D], t [B, H], ctx [B, N, W], ctx_mask [B, N] -> velocity [B, H, D]
+  // x [B, H, D], t [B, H], ctx [B, N, W], ctx_mask [B, N], embodiment [B] or undefined
+  // -> velocity [B, H, D]
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& ctx,
-                        const torch::Tensor& ctx_mask) {
+                        const torch::Tensor& ctx_mask, const torch::Tensor& embodiment) {
     const int64_t b = x.size(0), h = x.size(1);
     const torch::Tensor te =
         sinusoidal_embedding(t.reshape({-1}), SinusoidalEmbeddingOptions::pi0(width_)).view({b, h, width_});
     const torch::Tensor time = time_mlp2->forward(torch::silu(time_mlp1->forward(te)));  // [B, H, W]
-    torch::Tensor z = action_in->forward(x) + action_position.unsqueeze(0);
+    torch::Tensor z = action_in(x, embodiment) + action_position.unsqueeze(0);
     if (!adaptive_) z = z + time;
     const torch::Tensor cond = adaptive_ ? time : torch::Tensor();
     for (const auto& blk : *blocks) z = blk->as<FlowBlock>()->forward(z, cond, ctx, ctx_mask);
     z = adaptive_ ? final_adaptive_norm->forward(z, time).x : final_norm->forward(z);
-    return velocity_out->forward(z);
+    return velocity_out(z, embodiment);
   }
-  Linear action_in{nullptr}, time_mlp1{nullptr}, time_mlp2{nullptr}, velocity_out{nullptr};
+  EmbodimentLinear action_in, velocity_out;
+  Linear time_mlp1{nullptr}, time_mlp2{nullptr};
   torch::Tensor action_position;
   torch::nn::ModuleList blocks{nullptr};
   torch::nn::LayerNorm final_norm{nullptr};
@@ -212,8 +246,8 @@ class FlowMatchingPolicy final : public VLA {
           register_module("camera_proj", Linear(o_.conv_channels.empty() ? 3 : o_.conv_channels.back(), w));
     }
     if (env_.state_dim > 0) {
-      state_proj_ =
-          register_module("state_proj", Linear(env_.state_dim * std::max<int64_t>(1, env_.state_history), w));
+      state_proj_.create(*this, "state_proj", embodiments(),
+                         env_.state_dim * std::max<int64_t>(1, env_.state_history), w);
     }
     if (env_.max_prompt_length > 0) {
       if (env_.vocab_size <= 0)
@@ -225,8 +259,9 @@ class FlowMatchingPolicy final : public VLA {
     if (!cameras_ && !state_proj_ && !token_embedding_) {
       throw ConfigError("FlowMatchingPolicy: the batch has no cameras, state or prompt to condition on");
     }
-    head_ = register_module("head", FlowHead(w, o_.depth, o_.heads, env_.action_horizon, env_.action_dim,
-                                             o_.time_conditioning == TimeConditioning::kAdaLN));
+    head_ =
+        register_module("head", FlowHead(w, o_.depth, o_.heads, env_.action_horizon, env_.action_dim,
+                                         o_.time_conditioning == TimeConditioning::kAdaLN, embodiments()));
     freeze(o_.freeze);
     apply_lora(*this, o_.lora);
   }
@@ -244,24 +279,50 @@ class FlowMatchingPolicy final : public VLA {
       throw InvalidArgument(fmt::format("FlowMatchingPolicy: batch 'action' is [{}], built for [{}, {}]",
                                         fmt::join(a.sizes(), ", "), env_.action_horizon, env_.action_dim));
     }
-    const auto [ctx, ctx_mask] = context(batch);
+    const torch::Tensor embodiment = embodiment_ids(batch);
+    const auto [ctx, ctx_mask] = context(batch, embodiment);
     const FlowTrainingSample sample = flow_training_sample(a, o_.flow);
-    return flow_matching_loss(velocity(sample.x, sample.t, ctx, ctx_mask), sample, batch);
+    return flow_matching_loss(head_->forward(sample.x, sample.t, ctx, ctx_mask, embodiment), sample, batch);
   }
 
   torch::Tensor predict_action(const Batch& batch, const PredictOptions& options) override {
     torch::NoGradGuard no_grad;
-    const auto [ctx, ctx_mask] = context(batch);
+    const torch::Tensor embodiment = embodiment_ids(batch);
+    const auto [ctx, ctx_mask] = context(batch, embodiment);
     const VelocityFn v = [&](const torch::Tensor& x, const torch::Tensor& t) {
-      return velocity(x, t, ctx, ctx_mask);
+      return head_->forward(x, t, ctx, ctx_mask, embodiment);
     };
     return flow_sample_actions(v, ctx.size(0), env_.action_horizon, env_.action_dim, o_.flow.num_steps,
                                o_.flow.convention, options, "FlowMatchingPolicy");
   }
 
  private:
+  int64_t embodiments() const { return static_cast<int64_t>(o_.embodiments.size()); }
+
+  // [B] int64 index into `embodiments` of each sample's `source`; undefined when shared.
+  torch::Tensor embodiment_ids(const Batch& batch) const {
+    if (embodiments() < 2) return {};
+    auto it = batch.strings.find("source");
+    if (it == batch.strings.end()) {
+      throw InvalidArgument(
+          "FlowMatchingPolicy: per-embodiment layers need each sample's 'source' (keep it in the collator's "
+          "meta)");
+    }
+    std::vector<int64_t> ids;
+    for (const std::string& source : it->second) {
+      auto e = std::find(o_.embodiments.begin(), o_.embodiments.end(), source);
+      if (e == o_.embodiments.end()) {
+        throw InvalidArgument(
+            fmt::format("FlowMatchingPolicy: sample source '{}' is not one of embodiments [{}]", source,
+                        fmt::join(o_.embodiments, ", ")));
+      }
+      ids.push_back(e - o_.embodiments.begin());
+    }
+    return torch::tensor(ids, torch::kLong);
+  }
+
   // Context tokens [B, N, W] and mask [B, N] (true = attend).
-  std::pair<torch::Tensor, torch::Tensor> context(const Batch& batch) {
+  std::pair<torch::Tensor, torch::Tensor> context(const Batch& batch, const torch::Tensor& embodiment) {
     std::vector<torch::Tensor> tokens, masks;
     int64_t b = -1;
     for (size_t i = 0; i < env_.cameras.size(); ++i) {
@@ -274,7 +335,7 @@ class FlowMatchingPolicy final : public VLA {
     if (state_proj_) {
       const torch::Tensor s = batch.at("observation.state").to(torch::kFloat32);
       b = s.size(0);
-      tokens.push_back(state_proj_->forward(s.flatten(1)).unsqueeze(1));
+      tokens.push_back(state_proj_(s.flatten(1), embodiment).unsqueeze(1));
       masks.push_back(torch::ones({b, 1}, torch::kBool));
     }
     if (token_embedding_) {
@@ -286,16 +347,11 @@ class FlowMatchingPolicy final : public VLA {
     }
     return {torch::cat(tokens, 1), torch::cat(masks, 1)};
   }
-
-  torch::Tensor velocity(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& ctx,
-                         const torch::Tensor& ctx_mask) {
-    return head_->forward(x, t, ctx, ctx_mask);
-  }
-
   Options o_;
   ModelEnv env_;
   torch::nn::ModuleList cameras_{nullptr};
-  Linear camera_proj_{nullptr}, state_proj_{nullptr};
+  Linear camera_proj_{nullptr};
+  EmbodimentLinear state_proj_;
   torch::nn::Embedding token_embedding_{nullptr};
   torch::Tensor token_position_;
   FlowHead head_{nullptr};
