@@ -9,12 +9,12 @@ fluxvla_add_library(models
     flow_matching.cc
     linear.cc
     weights.cc
-  PUBLIC_LIBS fluxvla::io)
-# Not fluxvla::data (yet): Debian's libsentencepiece.so.0 (linked by data) bundles and exports its
-# own protobuf-lite, which interposes on libtorch's libprotobuf.so.32; an executable that needs
-# both crashes in libprotobuf's static initializers before main (docs/models.md, "Gaps").
+  PUBLIC_LIBS fluxvla::io fluxvla::data)
+# fluxvla::data for the action-bin tokenizer (AutoregressivePolicy). Safe next to libtorch: data
+# dlopens libsentencepiece through a shim (data/tokenizers/sentencepiece_shim.cc), so its bundled
+# protobuf-lite never meets libtorch's libprotobuf in one process.
 fluxvla_use_torch(fluxvla_models)
 
 # The VLA contract and the policy families (each family one unit).
-target_sources(fluxvla_models PRIVATE vla.cc policies/flow_matching_policy.cc policies/mlp_policy.cc
-                                      policies/pi0_policy.cc)
+target_sources(fluxvla_models PRIVATE vla.cc policies/autoregressive_policy.cc policies/flow_matching_policy.cc
+                                      policies/mlp_policy.cc policies/pi0_policy.cc)

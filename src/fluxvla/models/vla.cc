@@ -8,6 +8,7 @@
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/text.h"
+#include "fluxvla/models/policies/autoregressive_policy.h"
 #include "fluxvla/models/policies/flow_matching_policy.h"
 #include "fluxvla/models/policies/mlp_policy.h"
 #include "fluxvla/models/policies/pi0_policy.h"
@@ -179,6 +180,7 @@ void register_models(Registry& registry) {
   registry.declare_category<VLA>(
       "Vision-language-action policies: forward(batch) -> loss, predict_action(batch) -> [B, H, D_a].",
       "models");
+  register_autoregressive_policy(registry);
   register_flow_matching_policy(registry);
   register_mlp_policy(registry);
   register_pi0_policy(registry);
