@@ -4,6 +4,7 @@ Runs in the torch venv (scripts/test: build/venv-torch, Debian's python3-torch 1
 transformers 4.46.3, tests/interop/requirements-torch.txt); skips elsewhere. Each case builds a
 tiny HF model with random weights, saves it with save_pretrained (safetensors shards + index, or a
 torch.save pickle), runs tests/models/tools/model_parity_tool on the same inputs and compares.
+LoRA cases compare with HF peft (tests/interop/requirements-torch-nodeps.txt) and skip without it.
 The measured max abs differences are written to build/tests/models/parity_report.json.
 """
 import json
@@ -120,6 +121,103 @@ def test_decoder_matches_hf(tool, tmp_path, family, storage):
            shards=num_shards, transformers=transformers.__version__, torch=torch.__version__)
     assert diff < TOLERANCE * max(1.0, scale)
     assert diff_cached < TOLERANCE * max(1.0, scale)
+
+
+# LoRA vs HF peft (an independent reference for models::Linear's adapter: names, init shapes,
+# alpha / r scaling, merge). peft's checkpoints load through the tool's "mapping" (weights.h
+# NameMapping) without renaming code: the saved adapter (save_pretrained: adapter_model.safetensors,
+# "base_model.model.<layer>.lora_A.weight") beside the base model's shards, or the whole
+# PeftModel.state_dict() ("<layer>.base_layer.weight", "<layer>.lora_A.default.weight").
+LORA = {"targets": ["q_proj", "v_proj", "up_proj"], "rank": 4, "alpha": 8}
+LORA_MAPPINGS = {
+    "adapter": {"prefix_rewrites": [["base_model.model.", ""]]},
+    "peft_state": {"prefix_rewrites": [["base_model.model.", ""]],
+                   "patterns": [["**.base_layer.*", "**.*"], ["**.lora_*.default.weight", "**.lora_*.weight"]]},
+}
+
+
+def max_diff(a, b):
+    return float((a.double() - b.double()).abs().max())
+
+
+# Llama: no biases; Qwen2: q/k/v biases (q_proj / v_proj adapted with a base_layer.bias).
+@pytest.mark.parametrize("family,storage", [(f, s) for f in ("llama", "qwen2") for s in sorted(LORA_MAPPINGS)])
+def test_lora_decoder_matches_peft(tool, tmp_path, family, storage):
+    peft = pytest.importorskip("peft")
+    from safetensors.torch import load_file
+    torch.manual_seed(SEED)
+    config = DECODERS[family]()
+    model = getattr(transformers, MODELS[family])(config).eval()
+    randomize(model, 0.15)
+    ids = torch.randint(0, 128, (2, 10))
+    mask = torch.ones(2, 10, dtype=torch.int64)
+    mask[1, 7:] = 0
+    save_file({"input_ids": ids, "attention_mask": mask}, tmp_path / "inputs.safetensors")
+    with torch.no_grad():
+        base_out = model(input_ids=ids, attention_mask=mask).last_hidden_state
+    if storage == "adapter":
+        model.save_pretrained(tmp_path / "hf", safe_serialization=True)
+    lora_config = peft.LoraConfig(r=LORA["rank"], lora_alpha=LORA["alpha"], target_modules=LORA["targets"],
+                                  lora_dropout=0.0, init_lora_weights=True)
+    peft_model = peft.get_peft_model(model, lora_config).eval()
+    # peft initializes lora_A Kaiming-uniform (kept) and lora_B to zero: randomize B so it matters.
+    gen = torch.Generator().manual_seed(SEED + 1)
+    with torch.no_grad():
+        for name, p in peft_model.named_parameters():
+            if ".lora_B." in name:
+                p.copy_(torch.randn(p.shape, generator=gen) * 0.15)
+    with torch.no_grad():
+        want = peft_model(input_ids=ids, attention_mask=mask).last_hidden_state
+    cfg = config.to_dict()
+    cfg.update(cache_split=6, mapping=LORA_MAPPINGS[storage], lora={**LORA, "merge": True})
+    if storage == "adapter":
+        # What PeftModel.save_pretrained writes as adapter_model.safetensors (save_pretrained
+        # itself also writes a model card, which needs Jinja2).
+        adapter = tmp_path / "adapter_model.safetensors"
+        save_file(peft.get_peft_model_state_dict(peft_model, save_embedding_layers=False), adapter,
+                  metadata={"format": "pt"})
+        names = list(load_file(adapter))
+        assert names and all(n.startswith("base_model.model.") and ".default." not in n for n in names)
+        cfg["lora"]["weights"] = str(adapter)
+        weights = tmp_path / "hf"
+    else:
+        weights = tmp_path / "peft_state.safetensors"
+        save_file({k: v.contiguous() for k, v in peft_model.state_dict().items()}, weights)
+    (tmp_path / "config.json").write_text(json.dumps(cfg))
+    report = run_tool(tool, "decoder", tmp_path / "config.json", weights, tmp_path / "inputs.safetensors",
+                      tmp_path / "out")
+    num_adapted = config.num_hidden_layers * len(LORA["targets"])
+    assert report["missing"] == [] and report["unexpected"] == []
+    assert report["adapted"] == num_adapted and report["merged"] == num_adapted
+    assert report["loaded"] == len(peft_model.state_dict())
+    # peft's merge (float32, W += B A * alpha / r) vs ours (float64, cast back): same tensors.
+    with torch.no_grad():
+        merged_model = peft_model.merge_and_unload()
+        merged_want = merged_model(input_ids=ids, attention_mask=mask).last_hidden_state
+    peft_merged = merged_model.state_dict()
+    ours_merged = load_file(tmp_path / "out" / "merged.safetensors")
+    ours_merged_state = load_file(tmp_path / "out" / "merged_state.safetensors")
+    assert set(ours_merged) == set(peft_merged) == set(ours_merged_state)
+    diff_weights = max(max_diff(ours_merged[k], peft_merged[k]) for k in peft_merged)
+    diff_state = max(max_diff(ours_merged_state[k], peft_merged[k]) for k in peft_merged)
+    valid = mask.numpy().astype(bool)
+    want, merged_want, base_out = want.numpy(), merged_want.numpy(), base_out.numpy()
+    got = np.load(tmp_path / "out" / "last_hidden_state.npy")
+    cached = np.load(tmp_path / "out" / "cached.npy")
+    merged_got = np.load(tmp_path / "out" / "merged_last_hidden_state.npy")
+    diff = np.abs(got - want)[valid].max()
+    diff_cached = np.abs(cached - want)[valid].max()
+    diff_merged = np.abs(merged_got - merged_want)[valid].max()
+    effect = float(np.abs(want - base_out)[valid].max())
+    scale = float(np.abs(want[valid]).max())
+    record(f"lora_{family}_{storage}", diff, cached_max_abs_diff=float(diff_cached),
+           merged_output_max_abs_diff=float(diff_merged), merged_weight_max_abs_diff=diff_weights,
+           merged_state_dict_max_abs_diff=diff_state, adapter_effect_max_abs=effect, output_max_abs=scale,
+           peft=peft.__version__, transformers=transformers.__version__, torch=torch.__version__)
+    assert effect > 0.1 * scale  # the adapter changes the output, so the comparison tests it
+    for d in (diff, diff_cached, diff_merged):
+        assert d < TOLERANCE * max(1.0, scale)
+    assert diff_weights < 1e-6 and diff_state < 1e-6
 
 
 def test_siglip_vision_matches_hf(tool, tmp_path):

@@ -6,6 +6,15 @@
 //       (shards + index); inputs input_ids, attention_mask [B, L] int64.
 //       Writes last_hidden_state.npy (one causal pass) and cached.npy (prefix of `cache_split`
 //       positions through a KV cache, then the rest against it).
+//       Optional config keys (tests/interop/test_models_parity.py, LoRA vs HF peft):
+//         "mapping": {"prefix_rewrites": [[FROM, TO], ...], "patterns": [[FROM, TO], ...],
+//                     "ignore": [PATTERN, ...]}: the NameMapping of load_weights (weights.h).
+//         "lora": {"targets", "rank", "alpha"} (LoraOptions): apply_lora before loading, so the
+//           checkpoint must hold <layer>.lora_A.weight / lora_B.weight (strict load); "weights":
+//           a second checkpoint (the adapter) read and loaded together with WEIGHTS; "merge":
+//           true additionally writes merged_state.safetensors (merge_lora_state_dict of the
+//           adapted module's tensors), then merge_lora()s the model, writes merged.safetensors
+//           (its tensors) and merged_last_hidden_state.npy (its causal pass).
 //   model_parity_tool siglip_vision CONFIG.json WEIGHTS INPUTS.safetensors OUT_DIR
 //       SiglipVisionConfig dict; WEIGHTS = SiglipVisionModel save_pretrained directory
 //       ("vision_model." prefix rewritten, head ignored); input pixel_values [B, C, H, W].
@@ -27,6 +36,7 @@
 #include "fluxvla/io/safetensors.h"
 #include "fluxvla/models/attention_mask.h"
 #include "fluxvla/models/decoder.h"
+#include "fluxvla/models/linear.h"
 #include "fluxvla/models/tensor_convert.h"
 #include "fluxvla/models/time_embedding.h"
 #include "fluxvla/models/vision.h"
@@ -60,6 +70,20 @@ json report_json(const LoadReport& report) {
           {"converted", report.converted.size()}};
 }
 
+std::vector<NameRule> name_rules(const json& c, const char* key) {
+  std::vector<NameRule> rules;
+  for (const auto& r : c.value(key, json::array())) rules.push_back({r.at(0), r.at(1)});
+  return rules;
+}
+
+NameMapping name_mapping(const json& c) {
+  NameMapping m;
+  m.prefix_rewrites = name_rules(c, "prefix_rewrites");
+  m.patterns = name_rules(c, "patterns");
+  m.ignore = c.value("ignore", std::vector<std::string>{});
+  return m;
+}
+
 json run_decoder(const json& c, const std::string& weights, const io::SafetensorsFile& inputs,
                  const std::filesystem::path& out) {
   DecoderModelOptions o;
@@ -79,14 +103,29 @@ json run_decoder(const json& c, const std::string& weights, const io::Safetensor
     o.layer.activation = activation_from_name(c[act_key].get<std::string>());
   }
   DecoderModel model(o);
-  const auto report = load_weights(*model, weights);
+  const json lora_config = c.value("lora", json::object());
+  LoraOptions lora;
+  lora.targets = lora_config.value("targets", std::vector<std::string>{});
+  lora.rank = lora_config.value("rank", int64_t{0});
+  lora.alpha = lora_config.value("alpha", lora.alpha);
+  const auto adapted = apply_lora(*model, lora);
+  StateDict state = read_state_dict(weights);
+  if (lora_config.contains("weights")) {
+    for (auto& named : read_state_dict(lora_config["weights"].get<std::string>())) state.push_back(named);
+  }
+  LoadOptions load;
+  load.mapping = name_mapping(c.value("mapping", json::object()));
+  const auto report = load_state_dict(*model, state, load, weights);
   torch::NoGradGuard no_grad;
   const auto ids = input(inputs, "input_ids");
   const auto padding = input(inputs, "attention_mask");
   const int64_t length = ids.size(1);
   const auto x = model->embed(ids);
   const auto causal = AttentionMaskOptions{AttentionPattern::kCausal};
-  write(out, "last_hidden_state", model->forward(x, make_attention_mask(padding, 0, length, length, causal)));
+  const auto full_mask = make_attention_mask(padding, 0, length, length, causal);
+  write(out, "last_hidden_state", model->forward(x, full_mask));
+  json result = report_json(report);
+  result["adapted"] = adapted.size();
   const int64_t split = c.value("cache_split", length / 2);
   KVCache cache(o.num_layers);
   const auto prefix =
@@ -95,7 +134,14 @@ json run_decoder(const json& c, const std::string& weights, const io::Safetensor
   const auto suffix = model->forward(
       x.slice(1, split, length), make_attention_mask(padding, 0, length, length - split, causal), {}, &cache);
   write(out, "cached", torch::cat({prefix, suffix}, 1));
-  return report_json(report);
+  if (lora_config.value("merge", false)) {
+    write_state_dict_safetensors(merge_lora_state_dict(module_state_dict(*model), lora.scale()),
+                                 out / "merged_state.safetensors");
+    result["merged"] = merge_lora(*model);
+    save_safetensors(*model, out / "merged.safetensors");
+    write(out, "merged_last_hidden_state", model->forward(x, full_mask));
+  }
+  return result;
 }
 
 json run_siglip(const json& c, const std::string& weights, const io::SafetensorsFile& inputs,
