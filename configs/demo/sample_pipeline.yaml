@@ -22,7 +22,7 @@ data:
     - {type: ResizeImages, size: [96, 96], interpolation: area}
     - {type: NormalizeImages, mode: minus_one_to_one}
     - type: Tokenize
-      tokenizer: ${model.tokenizer}
+      tokenizer: {type: ByteLevelBPE, tokenizer_path: assets/tokenizers/tiny_bpe}
       max_length: 48
   loader:
     batch_size: 4

@@ -25,7 +25,7 @@ data:
     - type: PromptTemplate
       template: raw_task
     - type: Tokenize
-      tokenizer: ${model.tokenizer}
+      tokenizer: {type: ByteLevelBPE, tokenizer_path: assets/tokenizers/tiny_bpe}
       max_length: 48
   collator:
     type: DictCollator

@@ -1,26 +1,22 @@
-# A pi0-pattern policy small enough to train on a 2-core CPU in minutes:
-# vision + language prefix with bidirectional attention, action expert suffix,
-# flow matching with x_t = (1-t) a + t eps, integrated from t=1 to t=0.
+# A pi0-pattern policy (Pi0Policy, docs/models.md) small enough to train on a 2-core CPU in
+# minutes: SigLIP patches of the cameras + the prompt as a bidirectional prefix computed once into
+# a KV cache, an action expert suffix (state token + noisy chunk) attending to it, flow matching
+# with x_t = (1-t) a + t eps, integrated from t=1 to t=0. Action / state sizes, cameras and the
+# vocabulary come from the data (ModelEnv); the tokenizer is the data pipeline's.
 model:
-  type: Pi0FlowMatching
-  action_dim: 14
-  state_dim: 14
-  action_horizon: ${action_horizon}
-  tokenizer:
-    type: ByteLevelBPE
-    tokenizer_path: assets/tokenizers/tiny_bpe   # tokenizer.json + tokenizer_config.json
-  vision:
-    type: ViT
-    image_size: 96
-    patch_size: 16
-    width: 128
-    depth: 2
-  language:
-    type: GemmaStyleDecoder
-    width: 128
-    depth: 2
-    heads: 4
-  action_expert:
-    width: 128
-    depth: 2
-  num_denoising_steps: 10
+  type: Pi0Policy
+  variant: pi0
+  decoder_family: gemma
+  width: 128
+  depth: 2
+  heads: 4
+  kv_heads: 1
+  head_dim: 32
+  intermediate_size: 256
+  expert_width: 64
+  expert_intermediate_size: 128
+  patch_size: 16
+  vision_width: 64
+  vision_depth: 2
+  vision_heads: 4
+  num_steps: 10

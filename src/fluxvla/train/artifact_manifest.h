@@ -1,7 +1,7 @@
 // The policy artifact's manifest.json (DESIGN.md section 7): what the artifact is and a hash of
 // every file in it, so evaluation, serving and deployment can trust a folder they did not write.
 //
-//   {"format": "fluxvla.artifact/1", "engine_version": "...", "model_type": "Pi0FlowMatching",
+//   {"format": "fluxvla.artifact/1", "engine_version": "...", "model_type": "Pi0Policy",
 //    "created_unix": 1765500000, "info": {...free-form: state/action layout, normalization...},
 //    "files": {"model.safetensors": {"sha256": "...", "bytes": 123}, "stats.json": {...}, ...}}
 //
