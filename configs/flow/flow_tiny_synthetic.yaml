@@ -11,7 +11,7 @@ model:
   width: 64
   depth: 2
   heads: 4
-  conv_channels: [8, 16, 32]
+  vision: {type: ConvEncoder, channels: [8, 16, 32]}
   convention: pi0
   num_steps: 10
   rtc_max_delay: 3

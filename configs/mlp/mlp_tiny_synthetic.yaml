@@ -42,7 +42,7 @@ model:
   type: MlpPolicy
   hidden: 128
   depth: 2
-  conv_channels: [8, 16, 32]
+  vision: {type: ConvEncoder, channels: [8, 16, 32]}
   token_embedding_dim: 16
 
 train:

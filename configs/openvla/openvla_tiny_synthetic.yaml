@@ -27,12 +27,7 @@ model:
   heads: 4
   intermediate_size: 128
   decoder_family: llama
-  vision: vit
-  patch_size: 16
-  vision_width: 64
-  vision_depth: 1
-  vision_heads: 4
-  vision_intermediate_size: 128
+  vision: {type: SiglipVision, patch_size: 16, width: 64, depth: 1, heads: 4, intermediate_size: 128}
   use_state: true
   action_tokens: append
   bins: {num_bins: 64, min_action: -1.0, max_action: 1.0}

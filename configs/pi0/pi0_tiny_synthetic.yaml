@@ -19,10 +19,7 @@ model:
   intermediate_size: 128
   expert_width: 32
   expert_intermediate_size: 64
-  patch_size: 8
-  vision_width: 32
-  vision_depth: 1
-  vision_heads: 2
+  vision: {type: SiglipVision, patch_size: 8, width: 32, depth: 1, heads: 2}
   num_steps: 10
   rtc_max_delay: 3
 train:

@@ -60,16 +60,16 @@ Batch slice(const Batch& batch, int64_t i) {
 
 // The test model's options; `overrides` ("key: value" YAML fragments) replace or add keys.
 std::string config(const std::vector<std::pair<std::string, std::string>>& overrides = {}) {
-  std::vector<std::pair<std::string, std::string>> kv = {{"type", "AutoregressivePolicy"},
-                                                         {"width", "32"},
-                                                         {"depth", "1"},
-                                                         {"heads", "4"},
-                                                         {"intermediate_size", "64"},
-                                                         {"patch_size", "4"},
-                                                         {"vision_width", "32"},
-                                                         {"vision_heads", "2"},
-                                                         {"vision_intermediate_size", "64"},
-                                                         {"bins", "{num_bins: 32}"}};
+  std::vector<std::pair<std::string, std::string>> kv = {
+      {"type", "AutoregressivePolicy"},
+      {"width", "32"},
+      {"depth", "1"},
+      {"heads", "4"},
+      {"intermediate_size", "64"},
+      {"vision",
+       "{type: SiglipVision, patch_size: 4, width: 32, heads: 2, "
+       "intermediate_size: 64}"},
+      {"bins", "{num_bins: 32}"}};
   for (const auto& [key, value] : overrides) {
     auto it = std::find_if(kv.begin(), kv.end(), [&](const auto& e) { return e.first == key; });
     if (it != kv.end()) {
@@ -171,7 +171,7 @@ TEST_F(AutoregressivePolicyTest, AcceptanceGradientsShapeDeterminismAndSaveLoad)
   const LoadReport report = load_weights(*b, dir_.path() / "ar.safetensors");
   EXPECT_TRUE(report.complete()) << report.summary();
   EXPECT_TRUE(torch::equal(p1, b->predict_action(batch, {})));
-  EXPECT_EQ(a->wrap_units(), (std::vector<std::string>{"decoder.layers", "vision.encoder.layers"}));
+  EXPECT_EQ(a->wrap_units(), (std::vector<std::string>{"decoder.layers", "vision.tower.encoder.layers"}));
   EXPECT_EQ(a->freezable_modules(),
             (std::vector<std::string>{"vision", "projector", "state_proj", "decoder", "lm_head"}));
 }
@@ -181,7 +181,8 @@ TEST_F(AutoregressivePolicyTest, AcceptanceGradientsShapeDeterminismAndSaveLoad)
 TEST_F(AutoregressivePolicyTest, KvCachedDecodingEqualsFullRecomputation) {
   using Overrides = std::vector<std::pair<std::string, std::string>>;
   for (Overrides extra : {Overrides{{"decoder_family", "llama"}},
-                          Overrides{{"decoder_family", "gemma"}, {"vision", "conv"}, {"conv_channels", "[8, 16]"}},
+                          Overrides{{"decoder_family", "gemma"},
+                                    {"vision", "{type: ConvEncoder, channels: [8, 16], pooling: grid}"}},
                           Overrides{{"decoder_family", "qwen2"}, {"kv_heads", "2"}}}) {
     const std::string name = config(extra);
     auto cached = build(name, 4);
@@ -314,12 +315,14 @@ TEST_F(AutoregressivePolicyTest, BadConfigsGiveClearConfigErrors) {
   FLUXVLA_EXPECT_THROW_WITH(build(config({{"widht", "32"}})), ConfigError, "widht", "did you mean 'width'");
   FLUXVLA_EXPECT_THROW_WITH(build(config({{"width", "30"}})), ConfigError, "width = 30", "heads = 4");
   FLUXVLA_EXPECT_THROW_WITH(build(config({{"kv_heads", "3"}})), ConfigError, "kv_heads = 3");
-  FLUXVLA_EXPECT_THROW_WITH(build(config({{"decoder_family", "gpt2"}})), ConfigError, "decoder_family = 'gpt2'");
+  FLUXVLA_EXPECT_THROW_WITH(build(config({{"decoder_family", "gpt2"}})), ConfigError,
+                            "decoder_family = 'gpt2'");
   FLUXVLA_EXPECT_THROW_WITH(build(config({{"bins", "{num_bins: 1}"}})), ConfigError, "num_bins = 1");
   FLUXVLA_EXPECT_THROW_WITH(build(config({{"action_tokens", "overwrite_last"}, {"bins", "{num_bins: 64}"}})),
                             ConfigError, "overwrite_last", "vocabulary of 50 ids", "bins.num_bins");
   FLUXVLA_EXPECT_THROW_WITH(build(config({{"action_tokens", "overwrite"}})), ConfigError, "overwrite");
-  FLUXVLA_EXPECT_THROW_WITH(build(config({{"patch_size", "5"}})), ConfigError, "patch_size = 5", "16x16");
+  FLUXVLA_EXPECT_THROW_WITH(build(config({{"vision", "{type: SiglipVision, patch_size: 5}"}})), ConfigError,
+                            "patch_size 5", "16x16");
   FLUXVLA_EXPECT_THROW_WITH(build(config({{"freeze", "[decodr]"}})), ConfigError, "'decodr'",
                             "did you mean 'decoder'");
   auto frozen = build(config({{"freeze", "[vision, projector]"}}));

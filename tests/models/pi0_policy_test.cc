@@ -47,9 +47,8 @@ Batch pi0_batch(int64_t b, uint64_t seed) {
 std::string config(const std::string& variant, const std::string& extra = "") {
   return fmt::format(
       "{{type: Pi0Policy, variant: {}, width: 32, depth: 2, heads: 4, kv_heads: 1, head_dim: 8, "
-      "intermediate_size: 64, expert_width: 16, expert_intermediate_size: 32, patch_size: 4, vision_width: "
-      "16, "
-      "vision_depth: 1, vision_heads: 2{}}}",
+      "intermediate_size: 64, expert_width: 16, expert_intermediate_size: 32, "
+      "vision: {{type: SiglipVision, patch_size: 4, width: 16, depth: 1, heads: 2}}{}}}",
       variant, extra);
 }
 

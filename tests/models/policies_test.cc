@@ -61,7 +61,8 @@ class PolicyFamiliesTest : public testing::FluxvlaTest {
 };
 
 constexpr const char* kConfig =
-    "{type: MlpPolicy, hidden: 32, depth: 2, conv_channels: [4, 8], token_embedding_dim: 8}";
+    "{type: MlpPolicy, hidden: 32, depth: 2, vision: {type: ConvEncoder, channels: [4, 8]}, "
+    "token_embedding_dim: 8}";
 
 TEST_F(PolicyFamiliesTest, ForwardBackwardGivesFiniteGradientsOnEveryTrainableParameter) {
   auto model = build(kConfig);
@@ -119,7 +120,8 @@ TEST_F(PolicyFamiliesTest, PerSampleWeightsScaleEachSamplesLossAndPaddingIsMaske
 }
 
 TEST_F(PolicyFamiliesTest, FreezingNamesModulesAndParameterGroupsSkipDecayOnBiasesAndEmbeddings) {
-  auto model = build("{type: MlpPolicy, hidden: 32, conv_channels: [4], freeze: [trunk]}");
+  auto model =
+      build("{type: MlpPolicy, hidden: 32, vision: {type: ConvEncoder, channels: [4]}, freeze: [trunk]}");
   for (const auto& p : model->named_parameters()) {
     EXPECT_EQ(p.value().requires_grad(), p.key().rfind("trunk.", 0) != 0) << p.key();
   }
@@ -152,7 +154,8 @@ TEST_F(PolicyFamiliesTest, OverfitsATinyBatch) {
 // ---- FlowMatchingPolicy ------------------------------------------------------------------------
 
 constexpr const char* kFlow =
-    "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, conv_channels: [4, 8]}";
+    "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, vision: {type: ConvEncoder, channels: [4, "
+    "8]}}";
 
 TEST_F(PolicyFamiliesTest, FlowConventionsInterpolateAndIntegrateExactly) {
   torch::manual_seed(0);
@@ -300,9 +303,9 @@ TEST_F(PolicyFamiliesTest, GuidedSamplingWithZeroWeightsEqualsUnguidedAndGuidanc
 
 TEST_F(PolicyFamiliesTest, FlowPrefixConditioningReturnsExactlyThePrefix) {
   for (const char* convention : {"pi0", "groot"}) {
-    auto model = build(
-        std::string("{type: FlowMatchingPolicy, width: 32, depth: 1, conv_channels: [4], convention: ") +
-        convention + "}");
+    auto model = build(std::string("{type: FlowMatchingPolicy, width: 32, depth: 1, vision: {type: "
+                                   "ConvEncoder, channels: [4]}, convention: ") +
+                       convention + "}");
     const Batch batch = tiny_batch(2, 4);
     PredictOptions o;
     o.rtc_mode = RtcMode::kPrefix;
@@ -316,7 +319,8 @@ TEST_F(PolicyFamiliesTest, FlowPrefixConditioningReturnsExactlyThePrefix) {
 
 TEST_F(PolicyFamiliesTest, AdaLnFlowHeadStartsAsIdentityBlocksAndLearnsTheContext) {
   auto model = build(
-      "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, conv_channels: [4], time_conditioning: "
+      "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, vision: {type: ConvEncoder, channels: [4]}, "
+      "time_conditioning: "
       "adaln}");
   const auto params = model->named_parameters();
   ASSERT_NE(params.find("head.blocks.0.norm2.linear.weight"), nullptr);  // adaptive norms, not LayerNorms
@@ -350,7 +354,8 @@ TEST_F(PolicyFamiliesTest, AdaLnFlowHeadStartsAsIdentityBlocksAndLearnsTheContex
 
 TEST_F(PolicyFamiliesTest, PerEmbodimentLayersAreSelectedBySampleSource) {
   auto model = build(
-      "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, conv_channels: [4], embodiments: [arm, "
+      "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, vision: {type: ConvEncoder, channels: [4]}, "
+      "embodiments: [arm, "
       "humanoid]}");
   const auto params = model->named_parameters();
   EXPECT_EQ(params["state_proj.weight"].sizes(), (std::vector<int64_t>{2, 6, 32}));  // [E, in, out]
@@ -385,10 +390,10 @@ TEST_F(PolicyFamiliesTest, PerEmbodimentLayersAreSelectedBySampleSource) {
 TEST_F(PolicyFamiliesTest, FlowPolicyOverfitsATinyBatch) {
   for (const char* conditioning : {"add", "adaln"}) {
     SCOPED_TRACE(conditioning);
-    auto model =
-        build(fmt::format("{{type: FlowMatchingPolicy, width: 64, depth: 2, conv_channels: [8], "
-                          "rtc_max_delay: 3, time_conditioning: {}}}",
-                          conditioning));
+    auto model = build(fmt::format(
+        "{{type: FlowMatchingPolicy, width: 64, depth: 2, vision: {{type: ConvEncoder, channels: [8]}}, "
+        "rtc_max_delay: 3, time_conditioning: {}}}",
+        conditioning));
     overfit_flow(*model);
   }
 }

@@ -15,8 +15,5 @@ model:
   intermediate_size: 256
   expert_width: 64
   expert_intermediate_size: 128
-  patch_size: 16
-  vision_width: 64
-  vision_depth: 2
-  vision_heads: 4
+  vision: {type: SiglipVision, patch_size: 16, width: 64, depth: 2, heads: 4}
   num_steps: 10

@@ -6,6 +6,7 @@ fluxvla_add_library(models
   SOURCES
     blocks_transformer.cc
     blocks_vision.cc
+    encoders.cc
     flow_matching.cc
     linear.cc
     weights.cc

@@ -8,6 +8,7 @@
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/text.h"
+#include "fluxvla/models/encoders.h"
 #include "fluxvla/models/policies/autoregressive_policy.h"
 #include "fluxvla/models/policies/flow_matching_policy.h"
 #include "fluxvla/models/policies/mlp_policy.h"
@@ -180,6 +181,7 @@ void register_models(Registry& registry) {
   registry.declare_category<VLA>(
       "Vision-language-action policies: forward(batch) -> loss, predict_action(batch) -> [B, H, D_a].",
       "models");
+  register_encoders(registry);
   register_autoregressive_policy(registry);
   register_flow_matching_policy(registry);
   register_mlp_policy(registry);

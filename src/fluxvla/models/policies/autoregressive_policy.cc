@@ -7,18 +7,13 @@
 #include "fluxvla/core/error.h"
 #include "fluxvla/models/attention_mask.h"
 #include "fluxvla/models/decoder.h"
+#include "fluxvla/models/encoders.h"
 #include "fluxvla/models/kv_cache.h"
 #include "fluxvla/models/vision.h"
 #include "fluxvla/models/vla.h"
 
 namespace fluxvla {
 
-template <>
-struct EnumTraits<models::ArVisionEncoder> {
-  static std::vector<std::pair<models::ArVisionEncoder, std::string_view>> names() {
-    return {{models::ArVisionEncoder::kVit, "vit"}, {models::ArVisionEncoder::kConv, "conv"}};
-  }
-};
 template <>
 struct EnumTraits<models::ActionTokenLayout> {
   static std::vector<std::pair<models::ActionTokenLayout, std::string_view>> names() {
@@ -71,6 +66,9 @@ torch::Tensor action_values_from_tokens(const data::ActionBinTokenizer& tokenize
 
 namespace {
 
+constexpr const char* kDefaultVision =
+    "{type: SiglipVision, patch_size: 4, width: 64, depth: 1, heads: 4, intermediate_size: 128}";
+
 struct AutoregressivePolicyOptions {
   int64_t width = 64;
   int64_t depth = 2;
@@ -79,13 +77,7 @@ struct AutoregressivePolicyOptions {
   int64_t intermediate_size = 256;
   std::string family = "llama";
   double rope_theta = 10000.0;
-  ArVisionEncoder vision = ArVisionEncoder::kVit;
-  int64_t patch_size = 4;
-  int64_t vision_width = 64;
-  int64_t vision_depth = 1;
-  int64_t vision_heads = 4;
-  int64_t vision_intermediate_size = 128;
-  std::vector<int64_t> conv_channels = {16, 32};
+  Component<VisionEncoder> vision{parse_yaml(kDefaultVision), ""};
   bool use_state = true;
   ActionTokenLayout action_tokens = ActionTokenLayout::kAppend;
   data::ActionBinOptions bins;
@@ -99,17 +91,12 @@ struct AutoregressivePolicyOptions {
     v.field("heads", &heads, "Decoder attention heads.");
     v.field("kv_heads", &kv_heads, "Decoder key/value heads (0: = heads; fewer: grouped-query attention).");
     v.field("intermediate_size", &intermediate_size, "Decoder gated-MLP hidden size.");
-    v.field("decoder_family", &family, "Decoder layer family: llama | gemma | qwen2 (norm, activation, biases).");
+    v.field("decoder_family", &family,
+            "Decoder layer family: llama | gemma | qwen2 (norm, activation, biases).");
     v.field("rope_theta", &rope_theta, "Rotary base of the decoder.");
     v.field("vision", &vision,
-            "Camera encoder: vit (SigLIP-layout ViT, one token per patch; square images) or conv "
-            "(strided 3x3 conv stem, one token per cell of its final feature map).");
-    v.field("patch_size", &patch_size, "vit: patch side in pixels (the image side must be a multiple).");
-    v.field("vision_width", &vision_width, "vit: hidden size.");
-    v.field("vision_depth", &vision_depth, "vit: encoder layers.");
-    v.field("vision_heads", &vision_heads, "vit: attention heads (vision_width must be a multiple).");
-    v.field("vision_intermediate_size", &vision_intermediate_size, "vit: MLP hidden size.");
-    v.field("conv_channels", &conv_channels, "conv: channels per stage (3x3, stride 2, padding 1, ReLU).");
+            "Camera encoder shared by all cameras and frames (a VisionEncoder: SiglipVision, one token per "
+            "patch; ConvEncoder with pooling: grid, one token per cell; ResNetVision), then `projector`.");
     v.field("use_state", &use_state, "Add one token for the flattened state window (OpenVLA: false).");
     v.field("action_tokens", &action_tokens,
             "append: num_bins new ids after the text vocabulary; overwrite_last: the action ids are the "
@@ -138,48 +125,8 @@ struct AutoregressivePolicyOptions {
       throw ConfigError(fmt::format("decoder_family = '{}': must be llama, gemma or qwen2", family));
     }
     if (!(rope_theta > 0)) throw ConfigError(fmt::format("rope_theta = {}: must be > 0", rope_theta));
-    if (patch_size < 1) throw ConfigError(fmt::format("patch_size = {}: must be >= 1", patch_size));
-    if (vision_width < 1 || vision_heads < 1 || vision_width % vision_heads != 0) {
-      throw ConfigError(fmt::format("vision_width = {}: must be a positive multiple of vision_heads = {}",
-                                    vision_width, vision_heads));
-    }
-    if (vision_depth < 1) throw ConfigError(fmt::format("vision_depth = {}: must be >= 1", vision_depth));
-    if (vision_intermediate_size < 1) {
-      throw ConfigError(fmt::format("vision_intermediate_size = {}: must be >= 1", vision_intermediate_size));
-    }
-    if (conv_channels.empty()) throw ConfigError("conv_channels: needs at least one stage");
-    for (size_t i = 0; i < conv_channels.size(); ++i) {
-      if (conv_channels[i] < 1) throw ConfigError(fmt::format("conv_channels[{}]: must be >= 1", i));
-    }
   }
 };
-
-// Strided conv stem keeping the spatial map: [N, 3, H, W] -> [N, h*w, C] (row-major cells).
-class ConvStemImpl : public torch::nn::Module {
- public:
-  explicit ConvStemImpl(const std::vector<int64_t>& channels) {
-    int64_t in = 3;
-    for (size_t k = 0; k < channels.size(); ++k) {
-      convs_.push_back(register_module(
-          fmt::format("conv{}", k),
-          torch::nn::Conv2d(torch::nn::Conv2dOptions(in, channels[k], 3).stride(2).padding(1))));
-      in = channels[k];
-    }
-  }
-  torch::Tensor forward(torch::Tensor x) {
-    for (auto& c : convs_) x = torch::relu(c->forward(x));
-    return x.flatten(2).transpose(1, 2);
-  }
-  // Cells per side after the stages: each maps n -> (n - 1) / 2 + 1.
-  static int64_t cells(int64_t side, size_t stages) {
-    for (size_t k = 0; k < stages; ++k) side = (side - 1) / 2 + 1;
-    return side;
-  }
-
- private:
-  std::vector<torch::nn::Conv2d> convs_;
-};
-TORCH_MODULE(ConvStem);
 
 // Prismatic's "gelu-mlp" projector: Linear, GELU, Linear.
 class ProjectorImpl : public torch::nn::Module {
@@ -219,37 +166,17 @@ struct Prefix {
 class AutoregressivePolicy final : public VLA {
  public:
   using Options = AutoregressivePolicyOptions;
-  AutoregressivePolicy(Options o, const ModelEnv& env)
+  AutoregressivePolicy(Options o, const BuildContext& ctx, const ModelEnv& env)
       : o_(std::move(o)), env_(env), tokenizer_(make_tokenizer(o_, env_)) {
     if (env_.action_dim <= 0 || env_.action_horizon <= 0) {
       throw ConfigError("AutoregressivePolicy needs an action chunk (data: action_horizon > 0)");
     }
     const int64_t w = o_.width;
     if (!env_.cameras.empty()) {
-      int64_t features = 0;
-      if (o_.vision == ArVisionEncoder::kVit) {
-        if (env_.image_height != env_.image_width || env_.image_height % o_.patch_size != 0) {
-          throw ConfigError(fmt::format(
-              "patch_size = {}: vision: vit needs square camera images whose side is a multiple of "
-              "patch_size; the data has {}x{} (resize them, change patch_size, or use vision: conv)",
-              o_.patch_size, env_.image_height, env_.image_width));
-        }
-        VisionTransformerOptions v;
-        v.hidden_size = o_.vision_width;
-        v.intermediate_size = o_.vision_intermediate_size;
-        v.num_layers = o_.vision_depth;
-        v.num_heads = o_.vision_heads;
-        v.image_size = env_.image_height;
-        v.patch_size = o_.patch_size;
-        vit_ = register_module("vision", VisionTransformer(v));
-        features = o_.vision_width;
-        tokens_per_frame_ = v.num_patches();
-      } else {
-        conv_ = register_module("vision", ConvStem(o_.conv_channels));
-        features = o_.conv_channels.back();
-        tokens_per_frame_ = ConvStemImpl::cells(env_.image_height, o_.conv_channels.size()) *
-                            ConvStemImpl::cells(env_.image_width, o_.conv_channels.size());
-      }
+      vision_ = build_slot(*this, "vision", ctx, o_.vision, kDefaultVision,
+                           ImageGeometry{env_.image_height, env_.image_width, 3});
+      tokens_per_frame_ = vision_->num_tokens();
+      const int64_t features = vision_->width();
       projector_ = register_module("projector", Projector(features, w));
     }
     if (o_.use_state && env_.state_dim > 0) {
@@ -283,7 +210,7 @@ class AutoregressivePolicy final : public VLA {
   }
   std::vector<std::string> wrap_units() const override {
     std::vector<std::string> out = {"decoder.layers"};
-    if (vit_) out.push_back("vision.encoder.layers");
+    if (vision_ && o_.vision.type() == "SiglipVision") out.push_back("vision.tower.encoder.layers");
     return out;
   }
 
@@ -442,8 +369,8 @@ class AutoregressivePolicy final : public VLA {
             fmt::join(img.sizes(), ", "), env_.camera_frames, env_.image_height, env_.image_width));
       }
       b = img.size(0);
-      const torch::Tensor frames = img.flatten(0, 1);                                 // [B*T, 3, H, W]
-      const torch::Tensor f = vit_ ? vit_->forward(frames) : conv_->forward(frames);  // [B*T, N, F]
+      const torch::Tensor frames = img.flatten(0, 1);    // [B*T, 3, H, W]
+      const torch::Tensor f = vision_->forward(frames);  // [B*T, N, F]
       tokens.push_back(projector_->forward(f).reshape({b, env_.camera_frames * tokens_per_frame_, o_.width}));
       valid.push_back(torch::ones({b, tokens.back().size(1)}, torch::kBool));
     }
@@ -477,8 +404,7 @@ class AutoregressivePolicy final : public VLA {
   data::ActionBinTokenizer tokenizer_;
   int64_t tokens_per_frame_ = 0;
   int64_t fill_token_ = 0;
-  VisionTransformer vit_{nullptr};
-  ConvStem conv_{nullptr};
+  std::shared_ptr<VisionEncoder> vision_;
   Projector projector_{nullptr};
   torch::nn::Linear state_proj_{nullptr};
   DecoderModel decoder_{nullptr};

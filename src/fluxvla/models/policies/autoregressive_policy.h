@@ -3,11 +3,10 @@
 //
 // Sequence, one causal decoder (DecoderModel, family llama | gemma | qwen2):
 //   [vision tokens] [state token] [prompt tokens] [action tokens a_0 ... a_{H*D_a - 1}]
-//   vision  per camera (env order), per frame: vision: vit = a SigLIP-layout VisionTransformer on
-//           patch_size patches ((H/P)*(W/P) tokens per frame; images square, multiple of P), or
-//           vision: conv = a strided conv stem whose final feature map is flattened into tokens;
-//           either through a projector (Linear, GELU, Linear — Prismatic's gelu-mlp) to width W.
-//           All cameras share one encoder.
+//   vision  per camera (env order), per frame: the tokens of the `vision` slot (a VisionEncoder,
+//           encoders.h; default SiglipVision, one token per patch; ConvEncoder with pooling: grid
+//           keeps a token per cell) through a projector (Linear, GELU, Linear — Prismatic's
+//           gelu-mlp) to width W. All cameras share one encoder.
 //   state   one token: the state window [T, D_s] flattened -> Linear (use_state; OpenVLA has none).
 //   prompt  lang.tokens [B, L] through the decoder's embedding; lang.mask [B, L] marks padding.
 //   actions the chunk [B, H, D_a] tokenized row-major over (h, d) with data::ActionBinTokenizer.
@@ -47,10 +46,10 @@
 // (prefix forcing) and returns those steps exactly as given; guidance modes throw InvalidArgument
 // (this family has no denoising to guide).
 //
-// Parameter names: vision.{embeddings, encoder.layers.N, post_layernorm}.* (vit) or
-// vision.conv<k>.{weight, bias} (conv); projector.{fc1, fc2}.*; state_proj.*;
+// Parameter names: vision.* (the encoder's: SiglipVision vision.tower.{embeddings, encoder.layers.N,
+// post_layernorm}.*, ConvEncoder vision.conv<k>.*); projector.{fc1, fc2}.*; state_proj.*;
 // decoder.{embed_tokens, layers.N, norm}.* (DecoderModel's names); lm_head.weight.
-// freezable_modules: the named children above; wrap_units: decoder.layers (+ vision.encoder.layers).
+// freezable_modules: the named children above; wrap_units: decoder.layers (+ vision.tower.encoder.layers).
 // Thread-safety: as VLA (one thread at a time).
 #pragma once
 
@@ -61,7 +60,6 @@
 
 namespace fluxvla::models {
 
-enum class ArVisionEncoder { kVit, kConv };
 enum class ActionTokenLayout { kAppend, kOverwriteLast };
 
 // Torch-side ActionBinTokenizer::encode: actions (any shape, float) -> int64 ids of the same shape,

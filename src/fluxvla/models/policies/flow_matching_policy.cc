@@ -5,10 +5,10 @@
 #include <fmt/format.h>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/models/encoders.h"
 #include "fluxvla/models/flow_matching.h"
 #include "fluxvla/models/linear.h"
 #include "fluxvla/models/norm.h"
-#include "fluxvla/models/policies/camera_encoder.h"
 #include "fluxvla/models/time_embedding.h"
 #include "fluxvla/models/vla.h"
 
@@ -33,11 +33,15 @@ struct EnumTraits<models::TimeConditioning> {
 namespace fluxvla::models {
 namespace {
 
+constexpr const char* kDefaultVision = "{type: ConvEncoder, channels: [16, 32], pooling: mean}";
+constexpr const char* kDefaultLanguage = "{type: TokenEmbedding}";
+
 struct FlowMatchingPolicyOptions {
   int64_t width = 64;
   int64_t depth = 2;
   int64_t heads = 4;
-  std::vector<int64_t> conv_channels = {16, 32};
+  Component<VisionEncoder> vision{parse_yaml(kDefaultVision), ""};
+  Component<TextEncoder> language{parse_yaml(kDefaultLanguage), ""};
   TimeConditioning time_conditioning = TimeConditioning::kAdd;
   std::vector<std::string> embodiments;
   FlowOptions flow;
@@ -48,7 +52,12 @@ struct FlowMatchingPolicyOptions {
     v.field("width", &width, "Token width of context and flow head.");
     v.field("depth", &depth, "Flow-head blocks (self-attention, cross-attention, MLP).");
     v.field("heads", &heads, "Attention heads (width must divide).");
-    v.field("conv_channels", &conv_channels, "Per-camera conv encoder channels (3x3, stride 2 each).");
+    v.field("vision", &vision,
+            "Camera encoder, one per camera (a VisionEncoder: ConvEncoder, SiglipVision, ResNetVision); "
+            "each frame's tokens are projected to `width` (camera_proj) and join the context.");
+    v.field("language", &language,
+            "Prompt encoder (a TextEncoder: TokenEmbedding, TransformerTextEncoder); its tokens, padding "
+            "masked, join the context (projected by text_proj when its width differs).");
     v.field("time_conditioning", &time_conditioning,
             "add: the time embedding is added to the action tokens; adaln: every block's norms are "
             "modulated by it (adaptive LayerNorm with zero-initialized scale / shift / gate, GR00T's DiT).");
@@ -58,7 +67,7 @@ struct FlowMatchingPolicyOptions {
             "shared.");
     flow.visit_fields(v);
     v.field("freeze", &freeze,
-            "Submodules to freeze: cameras, camera_proj, state_proj, token_embedding, head.");
+            "Submodules to freeze: cameras, camera_proj, state_proj, language, text_proj, head.");
     v.field("lora", &lora, "LoRA adapters on linear layers (merged into the weights on artifact export).");
   }
   void validate() const {
@@ -234,16 +243,21 @@ TORCH_MODULE(FlowHead);
 class FlowMatchingPolicy final : public VLA {
  public:
   using Options = FlowMatchingPolicyOptions;
-  FlowMatchingPolicy(Options o, const ModelEnv& env) : o_(std::move(o)), env_(env) {
+  FlowMatchingPolicy(Options o, const BuildContext& ctx, const ModelEnv& env) : o_(std::move(o)), env_(env) {
     if (env_.action_dim <= 0 || env_.action_horizon <= 0) {
       throw ConfigError("FlowMatchingPolicy needs an action chunk (data: action_horizon > 0)");
     }
     const int64_t w = o_.width;
     if (!env_.cameras.empty()) {
       cameras_ = register_module("cameras", torch::nn::ModuleList());
-      for (size_t i = 0; i < env_.cameras.size(); ++i) cameras_->push_back(CameraEncoder(o_.conv_channels));
-      camera_proj_ =
-          register_module("camera_proj", Linear(o_.conv_channels.empty() ? 3 : o_.conv_channels.back(), w));
+      const ImageGeometry geometry{env_.image_height, env_.image_width, 3};
+      int64_t vision_width = 0;
+      for (size_t i = 0; i < env_.cameras.size(); ++i) {
+        auto enc = build_component(ctx, o_.vision, kDefaultVision, "vision", geometry);
+        vision_width = enc->width();
+        cameras_->push_back(enc);
+      }
+      camera_proj_ = register_module("camera_proj", Linear(vision_width, w));
     }
     if (env_.state_dim > 0) {
       state_proj_.create(*this, "state_proj", embodiments(),
@@ -252,11 +266,11 @@ class FlowMatchingPolicy final : public VLA {
     if (env_.max_prompt_length > 0) {
       if (env_.vocab_size <= 0)
         throw ConfigError("FlowMatchingPolicy: the prompt needs a tokenizer vocabulary size");
-      token_embedding_ = register_module("token_embedding", torch::nn::Embedding(env_.vocab_size, w));
-      token_position_ =
-          register_parameter("token_position", torch::randn({env_.max_prompt_length, w}) * 0.02);
+      language_ = build_slot(*this, "language", ctx, o_.language, kDefaultLanguage,
+                             TextGeometry{env_.vocab_size, env_.max_prompt_length, w});
+      if (language_->width() != w) text_proj_ = register_module("text_proj", Linear(language_->width(), w));
     }
-    if (!cameras_ && !state_proj_ && !token_embedding_) {
+    if (!cameras_ && !state_proj_ && !language_) {
       throw ConfigError("FlowMatchingPolicy: the batch has no cameras, state or prompt to condition on");
     }
     head_ =
@@ -328,9 +342,9 @@ class FlowMatchingPolicy final : public VLA {
     for (size_t i = 0; i < env_.cameras.size(); ++i) {
       const torch::Tensor img = batch.at(env_.cameras[i]).to(torch::kFloat32);  // [B, T, 3, H, W]
       b = img.size(0);
-      const torch::Tensor f = cameras_[i]->as<CameraEncoder>()->forward(img.flatten(0, 1));
-      tokens.push_back(camera_proj_->forward(f).view({b, img.size(1), -1}));
-      masks.push_back(torch::ones({b, img.size(1)}, torch::kBool));
+      const torch::Tensor f = cameras_[i]->as<VisionEncoder>()->forward(img.flatten(0, 1));  // [B*T, N, C]
+      tokens.push_back(camera_proj_->forward(f).reshape({b, -1, o_.width}));
+      masks.push_back(torch::ones({b, tokens.back().size(1)}, torch::kBool));
     }
     if (state_proj_) {
       const torch::Tensor s = batch.at("observation.state").to(torch::kFloat32);
@@ -338,12 +352,14 @@ class FlowMatchingPolicy final : public VLA {
       tokens.push_back(state_proj_(s.flatten(1), embodiment).unsqueeze(1));
       masks.push_back(torch::ones({b, 1}, torch::kBool));
     }
-    if (token_embedding_) {
+    if (language_) {
       const torch::Tensor ids = batch.at("lang.tokens").to(torch::kLong);
-      b = ids.size(0);
-      tokens.push_back(token_embedding_->forward(ids) + token_position_.unsqueeze(0));
-      masks.push_back(batch.has("lang.mask") ? batch.at("lang.mask").to(torch::kBool)
-                                             : torch::ones(ids.sizes(), torch::kBool));
+      const torch::Tensor mask = batch.has("lang.mask") ? batch.at("lang.mask").to(torch::kBool)
+                                                        : torch::ones(ids.sizes(), torch::kBool);
+      torch::Tensor text = language_->forward(ids, mask);
+      if (text_proj_) text = text_proj_->forward(text);
+      tokens.push_back(text);
+      masks.push_back(mask);
     }
     return {torch::cat(tokens, 1), torch::cat(masks, 1)};
   }
@@ -352,8 +368,8 @@ class FlowMatchingPolicy final : public VLA {
   torch::nn::ModuleList cameras_{nullptr};
   Linear camera_proj_{nullptr};
   EmbodimentLinear state_proj_;
-  torch::nn::Embedding token_embedding_{nullptr};
-  torch::Tensor token_position_;
+  std::shared_ptr<TextEncoder> language_;
+  Linear text_proj_{nullptr};
   FlowHead head_{nullptr};
 };
 

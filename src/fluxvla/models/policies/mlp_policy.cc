@@ -3,18 +3,20 @@
 #include <fmt/format.h>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/models/encoders.h"
 #include "fluxvla/models/linear.h"
-#include "fluxvla/models/policies/camera_encoder.h"
 #include "fluxvla/models/vla.h"
 
 namespace fluxvla::models {
 
 namespace {
 
+constexpr const char* kDefaultVision = "{type: ConvEncoder, channels: [16, 32, 64], pooling: mean}";
+
 struct MlpPolicyOptions {
   int64_t hidden = 256;
   int64_t depth = 2;
-  std::vector<int64_t> conv_channels = {16, 32, 64};
+  Component<VisionEncoder> vision{parse_yaml(kDefaultVision), ""};
   int64_t token_embedding_dim = 32;
   std::vector<std::string> freeze;
   LoraOptions lora;
@@ -22,7 +24,9 @@ struct MlpPolicyOptions {
   void visit(V& v) {
     v.field("hidden", &hidden, "Width of the MLP trunk.");
     v.field("depth", &depth, "Hidden layers of the trunk (>= 1).");
-    v.field("conv_channels", &conv_channels, "Channels of the per-camera conv encoder (3x3, stride 2 each).");
+    v.field("vision", &vision,
+            "Camera encoder, one per camera (a VisionEncoder: ConvEncoder, SiglipVision, ResNetVision); its "
+            "tokens are flattened into the trunk's input.");
     v.field("token_embedding_dim", &token_embedding_dim,
             "Prompt token embedding size (0: ignore the prompt).");
     v.field("freeze", &freeze, "Submodules to freeze: cameras, state_proj, token_embedding, trunk.");
@@ -30,9 +34,6 @@ struct MlpPolicyOptions {
   }
   void validate() const {
     if (hidden < 1 || depth < 1) throw ConfigError("hidden and depth must be >= 1");
-    for (size_t i = 0; i < conv_channels.size(); ++i) {
-      if (conv_channels[i] < 1) throw ConfigError(fmt::format("conv_channels[{}]: must be >= 1", i));
-    }
     if (token_embedding_dim < 0) throw ConfigError("token_embedding_dim: must be >= 0");
   }
 };
@@ -40,22 +41,22 @@ struct MlpPolicyOptions {
 class MlpPolicy final : public VLA {
  public:
   using Options = MlpPolicyOptions;
-  MlpPolicy(Options o, const ModelEnv& env) : o_(std::move(o)), env_(env) {
+  MlpPolicy(Options o, const BuildContext& ctx, const ModelEnv& env) : o_(std::move(o)), env_(env) {
     if (env_.action_dim <= 0 || env_.action_horizon <= 0) {
       throw ConfigError("MlpPolicy needs an action chunk (data: action_horizon > 0)");
     }
     int64_t features = 0;
     if (!env_.cameras.empty()) {
       cameras_ = register_module("cameras", torch::nn::ModuleList());
+      const ImageGeometry geometry{env_.image_height, env_.image_width, 3};
       for (size_t i = 0; i < env_.cameras.size(); ++i) {
-        CameraEncoder enc(o_.conv_channels);
-        features += enc->out_features * env_.camera_frames;
+        auto enc = build_component(ctx, o_.vision, kDefaultVision, "vision", geometry);
+        features += enc->num_tokens() * enc->width() * env_.camera_frames;
         cameras_->push_back(enc);
       }
     }
     if (env_.state_dim > 0) {
-      state_proj_ =
-          register_module("state_proj", Linear(env_.state_dim * env_.state_history, o_.hidden));
+      state_proj_ = register_module("state_proj", Linear(env_.state_dim * env_.state_history, o_.hidden));
       features += o_.hidden;
     }
     if (env_.max_prompt_length > 0 && o_.token_embedding_dim > 0) {
@@ -110,7 +111,7 @@ class MlpPolicy final : public VLA {
     std::vector<torch::Tensor> parts;
     for (size_t i = 0; i < env_.cameras.size(); ++i) {
       const torch::Tensor img = batch.at(env_.cameras[i]).to(torch::kFloat32);  // [B, T, 3, H, W]
-      const auto enc = cameras_[i]->as<CameraEncoder>();
+      auto* enc = cameras_[i]->as<VisionEncoder>();
       const torch::Tensor f = enc->forward(img.flatten(0, 1));  // [B*T, C]
       parts.push_back(f.reshape({img.size(0), -1}));
     }

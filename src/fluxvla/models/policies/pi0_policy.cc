@@ -8,6 +8,7 @@
 #include "fluxvla/core/error.h"
 #include "fluxvla/models/action_expert.h"
 #include "fluxvla/models/attention_mask.h"
+#include "fluxvla/models/encoders.h"
 #include "fluxvla/models/flow_matching.h"
 #include "fluxvla/models/linear.h"
 #include "fluxvla/models/rotary.h"
@@ -229,6 +230,8 @@ struct EnumTraits<models::Pi0Variant> {
 namespace fluxvla::models {
 namespace {
 
+constexpr const char* kDefaultVision = "{type: SiglipVision, patch_size: 4, width: 32, depth: 1, heads: 2}";
+
 struct Pi0PolicyOptions {
   Pi0Variant variant = Pi0Variant::kPi0;
   std::string decoder_family = "gemma";
@@ -240,10 +243,7 @@ struct Pi0PolicyOptions {
   int64_t intermediate_size = 128;
   int64_t expert_width = 32;
   int64_t expert_intermediate_size = 64;
-  int64_t patch_size = 4;
-  int64_t vision_width = 32;
-  int64_t vision_depth = 1;
-  int64_t vision_heads = 2;
+  Component<VisionEncoder> vision{parse_yaml(kDefaultVision), ""};
   FlowOptions flow;
   std::vector<std::string> freeze;
   LoraOptions lora;
@@ -263,10 +263,9 @@ struct Pi0PolicyOptions {
     v.field("intermediate_size", &intermediate_size, "VLM gated-MLP size.");
     v.field("expert_width", &expert_width, "Action-expert hidden size.");
     v.field("expert_intermediate_size", &expert_intermediate_size, "Action-expert gated-MLP size.");
-    v.field("patch_size", &patch_size, "SigLIP patch size (the image side must be a multiple).");
-    v.field("vision_width", &vision_width, "SigLIP hidden size.");
-    v.field("vision_depth", &vision_depth, "SigLIP encoder layers.");
-    v.field("vision_heads", &vision_heads, "SigLIP attention heads.");
+    v.field("vision", &vision,
+            "Camera encoder shared by all cameras and frames (a VisionEncoder; pi0: SigLIP, "
+            "SiglipVision); its tokens go through `projector` to the VLM width.");
     flow.visit_fields(v, /*with_convention=*/false);
     v.field("freeze", &freeze,
             "Submodules to freeze: vision, projector, transformer.vlm, transformer.expert, and the "
@@ -286,18 +285,11 @@ struct Pi0PolicyOptions {
                                       {"head_dim", head_dim},
                                       {"intermediate_size", intermediate_size},
                                       {"expert_width", expert_width},
-                                      {"expert_intermediate_size", expert_intermediate_size},
-                                      {"patch_size", patch_size},
-                                      {"vision_width", vision_width},
-                                      {"vision_depth", vision_depth},
-                                      {"vision_heads", vision_heads}}) {
+                                      {"expert_intermediate_size", expert_intermediate_size}}) {
       if (value < 1) throw ConfigError(fmt::format("{}: {} must be >= 1", name, value));
     }
     if (heads % kv_heads != 0)
       throw ConfigError(fmt::format("heads {} must be a multiple of kv_heads {}", heads, kv_heads));
-    if (vision_width % vision_heads != 0)
-      throw ConfigError(
-          fmt::format("vision_width {} must be a multiple of vision_heads {}", vision_width, vision_heads));
     flow.validate();
   }
 };
@@ -305,7 +297,7 @@ struct Pi0PolicyOptions {
 class Pi0Policy final : public VLA {
  public:
   using Options = Pi0PolicyOptions;
-  Pi0Policy(Options o, const ModelEnv& env) : o_(std::move(o)), env_(env) {
+  Pi0Policy(Options o, const BuildContext& ctx, const ModelEnv& env) : o_(std::move(o)), env_(env) {
     o_.flow.convention = FlowConvention::kPi0;
     if (env_.action_dim <= 0 || env_.action_horizon <= 0)
       throw ConfigError("Pi0Policy needs an action chunk (data: action_horizon > 0)");
@@ -318,22 +310,9 @@ class Pi0Policy final : public VLA {
           "Pi0Policy: the prefix needs cameras or a prompt (lang.tokens); the batch has neither");
     const int64_t w = o_.width, we = o_.expert_width;
     if (!env_.cameras.empty()) {
-      if (env_.image_height != env_.image_width || env_.image_height % o_.patch_size != 0) {
-        throw ConfigError(
-            fmt::format("Pi0Policy: images are {}x{}; the SigLIP tower needs square images with a side that "
-                        "patch_size {} "
-                        "divides (add or change data ResizeImages)",
-                        env_.image_height, env_.image_width, o_.patch_size));
-      }
-      VisionTransformerOptions vo;
-      vo.hidden_size = o_.vision_width;
-      vo.intermediate_size = 4 * o_.vision_width;
-      vo.num_layers = o_.vision_depth;
-      vo.num_heads = o_.vision_heads;
-      vo.image_size = env_.image_height;
-      vo.patch_size = o_.patch_size;
-      vision_ = register_module("vision", VisionTransformer(vo));
-      projector_ = register_module("projector", Linear(o_.vision_width, w));
+      vision_ = build_slot(*this, "vision", ctx, o_.vision, kDefaultVision,
+                           ImageGeometry{env_.image_height, env_.image_width, 3});
+      projector_ = register_module("projector", Linear(vision_->width(), w));
     }
     DecoderModelOptions dm;
     dm.vocab_size = has_prompt ? env_.vocab_size : 1;
@@ -383,7 +362,7 @@ class Pi0Policy final : public VLA {
     return out;
   }
   std::vector<std::string> wrap_units() const override {
-    return {"vision.encoder.layers.*", "transformer.vlm.layers.*", "transformer.expert.layers.*"};
+    return {"vision.tower.encoder.layers.*", "transformer.vlm.layers.*", "transformer.expert.layers.*"};
   }
 
   ForwardOutput forward(const Batch& batch) override {
@@ -416,7 +395,7 @@ class Pi0Policy final : public VLA {
     for (const std::string& cam : env_.cameras) {
       const torch::Tensor img = batch.at(cam).to(torch::kFloat32);  // [B, T, 3, H, W]
       const int64_t b = img.size(0);
-      const torch::Tensor f = projector_(vision_(img.flatten(0, 1)));  // [B*T, N, W]
+      const torch::Tensor f = projector_(vision_->forward(img.flatten(0, 1)));  // [B*T, N, W]
       tokens.push_back(f.reshape({b, -1, o_.width}));
       valid.push_back(torch::ones({b, tokens.back().size(1)}, torch::kBool));
     }
@@ -453,7 +432,7 @@ class Pi0Policy final : public VLA {
 
   Options o_;
   ModelEnv env_;
-  VisionTransformer vision_{nullptr};
+  std::shared_ptr<VisionEncoder> vision_;
   Linear projector_{nullptr};
   MixtureTransformer transformer_{nullptr};
   Linear state_proj_{nullptr}, action_in_proj_{nullptr}, action_out_proj_{nullptr};

@@ -1,10 +1,10 @@
 // Pi0Policy ("Pi0Policy"): VLM + action expert, the pi0 / pi0.5 pattern (issue 6, family 2) at
 // CPU scale, on MixtureTransformer (action_expert.h).
 //
-// Prefix: every camera frame through one SigLIP tower (VisionTransformer, patch_size) and a Linear
-// projector to the VLM width, then the prompt tokens (vlm.embed_tokens, Gemma-scaled; lang.mask
-// padding). It is bidirectional and computed ONCE per call into a KV cache.
-// Suffix (action expert, expert_width):
+// Prefix: every camera frame through one camera encoder (the `vision` slot, a VisionEncoder;
+// default SiglipVision, the SigLIP tower of pi0) and a Linear projector to the VLM width, then the prompt
+// tokens (vlm.embed_tokens, Gemma-scaled; lang.mask padding). It is bidirectional and computed ONCE per call
+// into a KV cache. Suffix (action expert, expert_width):
 //   pi0   [state token: state_proj(flattened state window)] + H action tokens
 //         action_time_mlp_out(swish(action_time_mlp_in([action_in_proj(x_t), time_emb(t)])));
 //         blocks [state | actions]: the state token sees the prefix and itself, the actions see
