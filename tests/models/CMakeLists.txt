@@ -1,6 +1,6 @@
 # fluxvla::models tests: one executable (each source includes libtorch, ~12-18 s per unit; one link).
 fluxvla_add_test(models_test
-  SOURCES autoregressive_policy_test.cc blocks_transformer_test.cc blocks_vision_test.cc linear_test.cc pi0_policy_test.cc policies_test.cc
+  SOURCES autoregressive_policy_test.cc blocks_transformer_test.cc blocks_vision_test.cc encoders_test.cc linear_test.cc pi0_policy_test.cc policies_test.cc
           weights_test.cc
   LIBS fluxvla::models
   LABELS models)

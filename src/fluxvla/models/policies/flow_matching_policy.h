@@ -1,9 +1,11 @@
 // FlowMatchingPolicy ("FlowMatchingPolicy"): features + replaceable flow head (the LLaVA / GR00T
 // pattern of issue 6, family 1, at CPU scale).
 //
-// Features (context tokens, width W): one token per camera frame (CameraEncoder -> Linear), one
-// state token (the state window flattened -> Linear), one token per prompt token (embedding +
-// learned position; padding masked). Flow head: the noisy action chunk as H tokens (Linear +
+// Features (context tokens, width W): each camera frame's tokens from the `vision` slot (a
+// VisionEncoder per camera, default ConvEncoder with one pooled token) through camera_proj, one
+// state token (the state window flattened -> Linear, per embodiment when `embodiments` lists two
+// or more), the prompt's tokens from the `language` slot (a TextEncoder, default TokenEmbedding
+// with learned positions; padding masked), through text_proj when its width differs. Flow head: the noisy action chunk as H tokens (Linear +
 // learned position + the sinusoidal embedding of each position's time through an MLP), `depth`
 // pre-norm blocks of self-attention, cross-attention to the context and an MLP, then a Linear to
 // the velocity [B, H, D_a]. `time_conditioning`: `add` adds the time embedding to the action
