@@ -88,12 +88,12 @@ def test_decoder_matches_hf(tool, tmp_path, family, storage):
         num_shards = len(list(weights.glob("model-*.safetensors")))
         assert num_shards > 1
     else:
-        # libtorch 1.13's pickle_load cannot read an OrderedDict (what state_dict() returns) or a
-        # one-entry dict; a plain dict works (checked below, and the failure is a clear error).
+        # torch.save(model.state_dict()) (an OrderedDict), read by our restricted unpickler
+        # (src/fluxvla/models/torch_pickle.h); a plain dict gives the same outputs (checked below).
         weights = tmp_path / "model.pth"
-        torch.save(dict(model.state_dict()), weights)
+        torch.save(model.state_dict(), weights)
         num_shards = 0
-        torch.save(model.state_dict(), tmp_path / "ordered.pth")
+        torch.save(dict(model.state_dict()), tmp_path / "plain.pth")
     cfg = config.to_dict()
     cfg["cache_split"] = 6
     (tmp_path / "config.json").write_text(json.dumps(cfg))
@@ -107,10 +107,11 @@ def test_decoder_matches_hf(tool, tmp_path, family, storage):
                       tmp_path / "out")
     assert report["missing"] == [] and report["unexpected"] == []
     if storage == "pickle":
-        proc = subprocess.run([str(tool), "decoder", str(tmp_path / "config.json"), str(tmp_path / "ordered.pth"),
-                               str(tmp_path / "inputs.safetensors"), str(tmp_path / "out2")],
-                              capture_output=True, text=True)
-        assert proc.returncode == 1 and "OrderedDict" in proc.stderr, proc.stderr
+        plain = run_tool(tool, "decoder", tmp_path / "config.json", tmp_path / "plain.pth",
+                         tmp_path / "inputs.safetensors", tmp_path / "out2")
+        assert plain["missing"] == [] and plain["unexpected"] == []
+        assert np.array_equal(np.load(tmp_path / "out2" / "last_hidden_state.npy"),
+                              np.load(tmp_path / "out" / "last_hidden_state.npy"))
     valid = mask.numpy().astype(bool)
     got = np.load(tmp_path / "out" / "last_hidden_state.npy")
     cached = np.load(tmp_path / "out" / "cached.npy")

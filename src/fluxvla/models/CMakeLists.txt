@@ -9,6 +9,7 @@ fluxvla_add_library(models
     encoders.cc
     flow_matching.cc
     linear.cc
+    torch_pickle.cc
     weights.cc
   PUBLIC_LIBS fluxvla::io fluxvla::data)
 # fluxvla::data for the action-bin tokenizer (AutoregressivePolicy). Safe next to libtorch: data

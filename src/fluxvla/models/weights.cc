@@ -2,7 +2,8 @@
 #include <algorithm>
 #include <cstring>
 #include <fstream>
-#include <iterator>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <string>
 
@@ -11,6 +12,7 @@
 #include "fluxvla/io/safetensors.h"
 #include "fluxvla/io/safetensors_checkpoint.h"
 #include "fluxvla/models/tensor_convert.h"
+#include "fluxvla/models/torch_pickle.h"
 #include "fluxvla/models/weights.h"
 
 namespace fluxvla::models {
@@ -96,50 +98,119 @@ void flatten_archive(torch::serialize::InputArchive& archive, const std::string&
   }
 }
 
-void flatten_ivalue(const c10::IValue& value, const std::string& prefix, StateDict* out,
-                    const std::string& what) {
-  if (value.isTensor()) {
-    out->emplace_back(prefix, value.toTensor());
-  } else if (value.isGenericDict()) {
-    for (const auto& entry : value.toGenericDict()) {
-      FLUXVLA_THROW_UNLESS(entry.key().isString(), FormatError, "{}: pickled dict has a non-string key",
-                           what);
-      const std::string key = entry.key().toStringRef();
-      flatten_ivalue(entry.value(), prefix.empty() ? key : prefix + "." + key, out, what);
-    }
-  } else {
-    // Non-tensor entries (e.g. an "epoch" int next to the state dict) are skipped.
+StateDict read_safetensors(const std::filesystem::path& path) {
+  const auto checkpoint = io::SafetensorsCheckpoint::open(path);
+  StateDict out;
+  for (const auto& tensor_name : checkpoint.tensor_names()) {
+    out.emplace_back(tensor_name, tensor_from_array(checkpoint.tensor(tensor_name)));
   }
+  return out;
 }
 
-StateDict read_torch_archive(const std::filesystem::path& path) {
+// A C++ torch::save archive (torch::serialize, TorchScript layout with constants.pkl) or, for
+// a file that is not a zip, whatever torch::serialize can still load.
+StateDict read_serialize_archive(const std::filesystem::path& path, bool is_zip) {
   const std::string what = path.string();
   StateDict out;
-  std::string archive_error;
   try {
     torch::serialize::InputArchive archive;
     archive.load_from(path.string());
     flatten_archive(archive, "", &out);
-    return out;
   } catch (const c10::Error& e) {
-    archive_error = e.what_without_backtrace();
-  }
-  std::ifstream in(path, std::ios::binary);
-  FLUXVLA_THROW_UNLESS(in.good(), IoError, "{}: cannot open: {}", what, std::strerror(errno));
-  const std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  try {
-    const auto value = torch::pickle_load(bytes);
-    flatten_ivalue(value, "", &out, what);
-  } catch (const c10::Error& e) {
+    const std::string error = e.what_without_backtrace();
     throw FormatError(fmt::format(
-        "{}: neither a libtorch archive ({}) nor a torch.save pickle libtorch can read ({}); libtorch "
-        "1.13 reads a Python torch.save of a plain dict with 2+ entries only: an OrderedDict (what "
-        "state_dict() returns) or a one-entry dict fails; save dict(model.state_dict()) or safetensors",
-        what, archive_error.substr(0, archive_error.find('\n')),
-        std::string(e.what_without_backtrace())
-            .substr(0, std::string(e.what_without_backtrace()).find('\n'))));
+        "{}: neither a libtorch archive ({}) nor a torch.save checkpoint ({})", what,
+        error.substr(0, error.find('\n')),
+        is_zip ? "a zip archive without data.pkl"
+               : "a zip archive, torch >= 1.6; also read: safetensors, a directory with model.safetensors or "
+                 "pytorch_model.bin"));
   }
   FLUXVLA_THROW_UNLESS(!out.empty(), FormatError, "{}: archive holds no tensors", what);
+  return out;
+}
+
+// A single file that is not safetensors: torch.save (our reader) or torch::save (libtorch).
+StateDict read_torch_file(const std::filesystem::path& path) {
+  switch (classify_torch_file(path)) {
+    case TorchFileKind::kPickle: {
+      auto out = read_torch_pickle(path);
+      FLUXVLA_THROW_UNLESS(!out.empty(), FormatError, "{}: checkpoint holds no tensors", path.string());
+      return out;
+    }
+    case TorchFileKind::kLegacy:
+      throw FormatError(fmt::format(
+          "{}: legacy torch.save format (torch < 1.6 or _use_new_zipfile_serialization=False) is not "
+          "supported; re-save it with torch >= 1.6 (torch.save(torch.load(f), f)) or as safetensors",
+          path.string()));
+    case TorchFileKind::kTorchScript:
+    case TorchFileKind::kOtherZip: return read_serialize_archive(path, true);
+    case TorchFileKind::kNotZip: break;
+  }
+  return read_serialize_archive(path, false);
+}
+
+bool is_relative_inside(const std::string& shard) {
+  const std::filesystem::path p(shard);
+  if (shard.empty() || p.is_absolute() || p.has_root_name()) return false;
+  for (const auto& part : p) {
+    if (part == "..") return false;
+  }
+  return true;
+}
+
+// pytorch_model.bin.index.json: {"weight_map": {"name": "pytorch_model-00001-of-00002.bin", ...}}.
+// Tensors in weight_map (sorted by name); a shard's tensors that weight_map does not list are
+// ignored, as io::SafetensorsCheckpoint does for safetensors shards.
+StateDict read_torch_shards(const std::filesystem::path& index_path) {
+  const std::string what = index_path.string();
+  std::ifstream in(index_path);
+  FLUXVLA_THROW_UNLESS(in.good(), IoError, "{}: cannot open: {}", what, std::strerror(errno));
+  nlohmann::json index;
+  try {
+    index = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw FormatError(fmt::format("{}: invalid JSON: {}", what, e.what()));
+  }
+  FLUXVLA_THROW_UNLESS(index.is_object() && index.contains("weight_map") && index["weight_map"].is_object(),
+                       FormatError, "{}: no weight_map object", what);
+  bool all_safetensors = !index["weight_map"].empty();
+  for (const auto& [name, shard_value] : index["weight_map"].items()) {
+    all_safetensors = all_safetensors && shard_value.is_string() &&
+                      ends_with(shard_value.get<std::string>(), ".safetensors");
+  }
+  if (all_safetensors) return read_safetensors(index_path);
+  // Every entry is checked before any shard is read.
+  for (const auto& [name, shard_value] : index["weight_map"].items()) {
+    FLUXVLA_THROW_UNLESS(shard_value.is_string(), FormatError, "{}: weight_map['{}'] is not a string", what,
+                         name);
+    const std::string shard = shard_value.get<std::string>();
+    FLUXVLA_THROW_UNLESS(is_relative_inside(shard), FormatError,
+                         "{}: weight_map['{}'] = '{}' leaves the checkpoint directory", what, name, shard);
+  }
+  const auto dir = index_path.parent_path();
+  std::map<std::string, std::map<std::string, torch::Tensor>> shards;  // file -> name -> tensor
+  std::map<std::string, std::string> holder;                           // tensor name -> shard
+  StateDict out;
+  for (const auto& [name, shard_value] : index["weight_map"].items()) {
+    const std::string shard = shard_value.get<std::string>();
+    auto it = shards.find(shard);
+    if (it == shards.end()) {
+      const auto state = with_context(fmt::format("{}: shard of tensor '{}'", what, name),
+                                      [&] { return read_torch_file(dir / shard); });
+      std::map<std::string, torch::Tensor> tensors;
+      for (const auto& [tensor_name, tensor] : state) {
+        const auto [prior, inserted] = holder.emplace(tensor_name, shard);
+        FLUXVLA_THROW_UNLESS(inserted, FormatError, "{}: tensor '{}' is stored in both '{}' and '{}'", what,
+                             tensor_name, prior->second, shard);
+        tensors.emplace(tensor_name, tensor);
+      }
+      it = shards.emplace(shard, std::move(tensors)).first;
+    }
+    const auto found = it->second.find(name);
+    FLUXVLA_THROW_UNLESS(found != it->second.end(), FormatError,
+                         "{}: tensor '{}' is mapped to '{}' which does not contain it", what, name, shard);
+    out.emplace_back(name, found->second);
+  }
   return out;
 }
 
@@ -261,15 +332,23 @@ StateDict read_state_dict(const std::filesystem::path& path) {
   std::error_code ec;
   FLUXVLA_THROW_UNLESS(fs::exists(path, ec), IoError, "{}: no such file or directory", path.string());
   const std::string name = path.filename().string();
-  if (fs::is_directory(path, ec) || ends_with(name, ".safetensors") || ends_with(name, ".index.json")) {
-    const auto checkpoint = io::SafetensorsCheckpoint::open(path);
-    StateDict out;
-    for (const auto& tensor_name : checkpoint.tensor_names()) {
-      out.emplace_back(tensor_name, tensor_from_array(checkpoint.tensor(tensor_name)));
+  if (fs::is_directory(path, ec)) {
+    for (const char* file : {"model.safetensors.index.json", "model.safetensors"}) {
+      if (fs::exists(path / file, ec)) return read_safetensors(path / file);
     }
-    return out;
+    if (fs::exists(path / "pytorch_model.bin.index.json", ec)) {
+      return read_torch_shards(path / "pytorch_model.bin.index.json");
+    }
+    if (fs::exists(path / "pytorch_model.bin", ec)) return read_torch_file(path / "pytorch_model.bin");
+    throw IoError(
+        fmt::format("'{}': directory holds none of model.safetensors.index.json, model.safetensors, "
+                    "pytorch_model.bin.index.json, pytorch_model.bin",
+                    path.string()));
   }
-  return read_torch_archive(path);
+  if (ends_with(name, ".safetensors") || ends_with(name, ".safetensors.index.json"))
+    return read_safetensors(path);
+  if (ends_with(name, ".index.json")) return read_torch_shards(path);
+  return read_torch_file(path);
 }
 
 LoadReport load_state_dict(torch::nn::Module& module, const StateDict& state, const LoadOptions& options,

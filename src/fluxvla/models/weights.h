@@ -1,7 +1,7 @@
 // Weight import and export: named tensors from safetensors (a file, or HF shards with
-// model.safetensors.index.json) or a libtorch archive, renamed by a NameMapping, checked against
-// a module's parameters and buffers, then copied in. Export writes a module's tensors to
-// safetensors atomically.
+// model.safetensors.index.json), a Python torch.save checkpoint or a libtorch archive, renamed by
+// a NameMapping, checked against a module's parameters and buffers, then copied in. Export writes
+// a module's tensors to safetensors atomically.
 //
 //   LoadOptions options;
 //   options.mapping.prefix_rewrites = {{"vision_model.", ""}};
@@ -23,7 +23,8 @@
 
 namespace fluxvla::models {
 
-// Named tensors in file order (safetensors: sorted by name; archives: archive order).
+// Named tensors in file order (safetensors: sorted by name; torch.save: pickle order; archives:
+// archive order).
 using StateDict = std::vector<std::pair<std::string, torch::Tensor>>;
 
 struct NameRule {
@@ -79,18 +80,27 @@ struct LoadReport {
 };
 
 // Reads every tensor of `path`:
-//  - a directory: model.safetensors.index.json (shards) or model.safetensors, see
-//    io::SafetensorsCheckpoint; then model.pt / pytorch_model.bin is NOT tried (pickled
-//    Python checkpoints of torch.save need `torch::pickle_load`: pass the file itself);
-//  - *.safetensors or *.index.json: io::SafetensorsCheckpoint;
-//  - anything else: a libtorch archive: first as a torch::serialize archive (C++ torch::save of a
-//    module or of named tensors, nested archives flattened with '.'), then as a pickle
-//    (Python torch.save of a dict of tensors, nested dicts flattened with '.').
-//    libtorch 1.13's pickle_load reads a Python torch.save of a plain dict with two or more
-//    entries only: an OrderedDict (what Module.state_dict() returns: "Expected GenericDict but
-//    got None") and a one-entry dict (SETITEM opcode 0x73) fail, reported as the FormatError
-//    below. Python side: torch.save(dict(model.state_dict()), path), or use safetensors.
-// safetensors tensors are zero-copy read-only views of the mapping (do not write them).
+//  - a directory, the first present of: model.safetensors.index.json (shards) or
+//    model.safetensors (io::SafetensorsCheckpoint), pytorch_model.bin.index.json (torch.save
+//    shards, below) or pytorch_model.bin (a torch.save file); none: IoError;
+//  - *.safetensors or *.safetensors.index.json: io::SafetensorsCheckpoint;
+//  - another *.index.json (pytorch_model.bin.index.json): {"weight_map": {name: shard}}, each shard
+//    read as a file (below), shard paths inside the index's directory; the tensors weight_map
+//    lists, sorted by name (a shard's unlisted tensors are ignored; a listed tensor missing from
+//    its shard, or one stored in two shards, is a FormatError). An index whose shards are all
+//    .safetensors goes to io::SafetensorsCheckpoint;
+//  - anything else, by content:
+//    * a Python torch.save zip (torch >= 1.6; also C++ torch::pickle_save): read by our restricted
+//      unpickler (torch_pickle.h: dicts / OrderedDicts of tensors, e.g. model.state_dict();
+//      nested dicts flattened with '.', non-tensor leaves such as "epoch": 3 ignored; no code is
+//      ever executed: any other pickled global is a FormatError naming it);
+//    * a C++ torch::save archive (TorchScript layout, constants.pkl) via torch::serialize: a
+//      module or named tensors, nested archives flattened with '.';
+//    * the legacy non-zip torch.save format (torch < 1.6): FormatError saying so.
+// Order: safetensors sorted by name; torch.save files in pickle order; archives in archive order.
+// safetensors tensors are zero-copy read-only views of the mapping (do not write them); torch.save
+// tensors are contiguous copies owning their memory (tensors that shared a storage in Python,
+// e.g. tied weights, come back as separate copies).
 // Throws IoError / FormatError naming the path (and the tensor) on unreadable or malformed files.
 StateDict read_state_dict(const std::filesystem::path& path);
 

@@ -21,6 +21,9 @@
 //       Writes last_hidden_state.npy.
 //   model_parity_tool time_embedding CONFIG.json - INPUTS.safetensors OUT_DIR
 //       {"convention": "pi0" | "diffusers", "dim", ...}; input t [B]. Writes embedding.npy.
+//   model_parity_tool state_dict WEIGHTS OUT.safetensors
+//       read_state_dict(WEIGHTS) (any format it reads: torch.save files, directories, shards)
+//       written unchanged with write_state_dict_safetensors; prints {"tensors": [names in order]}.
 // Prints the load report as one JSON line. Exit status: 0 ok, 1 error (message on stderr), 2 usage.
 #include <torch/torch.h>
 
@@ -186,10 +189,24 @@ json run_time_embedding(const json& c, const io::SafetensorsFile& inputs, const 
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc == 4 && std::string(argv[1]) == "state_dict") {
+    try {
+      const auto state = read_state_dict(argv[2]);
+      write_state_dict_safetensors(state, argv[3]);
+      json names = json::array();
+      for (const auto& [name, tensor] : state) names.push_back(name);
+      std::cout << json{{"tensors", names}}.dump() << "\n";
+      return 0;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "model_parity_tool: %s\n", e.what());
+      return 1;
+    }
+  }
   if (argc != 6) {
     std::fprintf(
         stderr,
-        "usage: model_parity_tool decoder|siglip_vision|time_embedding CONFIG WEIGHTS INPUTS OUT_DIR\n");
+        "usage: model_parity_tool decoder|siglip_vision|time_embedding CONFIG WEIGHTS INPUTS OUT_DIR\n"
+        "       model_parity_tool state_dict WEIGHTS OUT.safetensors\n");
     return 2;
   }
   try {
