@@ -9,8 +9,7 @@ model:
   _delete_: true
   type: FlowMatchingPolicy
   width: 64
-  depth: 2
-  heads: 4
+  head: {type: CrossAttentionFlowHead, depth: 2, heads: 4, time_conditioning: add}
   vision: {type: ConvEncoder, channels: [8, 16, 32]}
   convention: pi0
   num_steps: 10

@@ -105,10 +105,11 @@ TEST_F(EncodersTest, FlowPolicyTrainsWithNonDefaultSlots) {
   env.max_prompt_length = 5;
   env.vocab_size = 30;
   auto model = registry_.build<VLA>(
-      parse_yaml("{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4,"
-                 " vision: {type: SiglipVision, patch_size: 8, width: 16, heads: 2},"
-                 " language: {type: TransformerTextEncoder, width: 16, depth: 1, heads: 2}}",
-                 "m.yaml"),
+      parse_yaml(
+          "{type: FlowMatchingPolicy, width: 32, head: {type: CrossAttentionFlowHead, depth: 1, heads: 4},"
+          " vision: {type: SiglipVision, patch_size: 8, width: 16, heads: 2},"
+          " language: {type: TransformerTextEncoder, width: 16, depth: 1, heads: 2}}",
+          "m.yaml"),
       "model", env);
   const auto params = model->named_parameters();
   EXPECT_NE(params.find("cameras.0.tower.embeddings.patch_embedding.weight"), nullptr);

@@ -154,7 +154,8 @@ TEST_F(PolicyFamiliesTest, OverfitsATinyBatch) {
 // ---- FlowMatchingPolicy ------------------------------------------------------------------------
 
 constexpr const char* kFlow =
-    "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, vision: {type: ConvEncoder, channels: [4, "
+    "{type: FlowMatchingPolicy, width: 32, head: {type: CrossAttentionFlowHead, depth: 1, heads: 4}, vision: "
+    "{type: ConvEncoder, channels: [4, "
     "8]}}";
 
 TEST_F(PolicyFamiliesTest, FlowConventionsInterpolateAndIntegrateExactly) {
@@ -303,7 +304,8 @@ TEST_F(PolicyFamiliesTest, GuidedSamplingWithZeroWeightsEqualsUnguidedAndGuidanc
 
 TEST_F(PolicyFamiliesTest, FlowPrefixConditioningReturnsExactlyThePrefix) {
   for (const char* convention : {"pi0", "groot"}) {
-    auto model = build(std::string("{type: FlowMatchingPolicy, width: 32, depth: 1, vision: {type: "
+    auto model = build(std::string("{type: FlowMatchingPolicy, width: 32, head: {type: "
+                                   "CrossAttentionFlowHead, depth: 1}, vision: {type: "
                                    "ConvEncoder, channels: [4]}, convention: ") +
                        convention + "}");
     const Batch batch = tiny_batch(2, 4);
@@ -319,9 +321,8 @@ TEST_F(PolicyFamiliesTest, FlowPrefixConditioningReturnsExactlyThePrefix) {
 
 TEST_F(PolicyFamiliesTest, AdaLnFlowHeadStartsAsIdentityBlocksAndLearnsTheContext) {
   auto model = build(
-      "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, vision: {type: ConvEncoder, channels: [4]}, "
-      "time_conditioning: "
-      "adaln}");
+      "{type: FlowMatchingPolicy, width: 32, vision: {type: ConvEncoder, channels: [4]}, "
+      "head: {type: CrossAttentionFlowHead, depth: 1, heads: 4, time_conditioning: adaln}}");
   const auto params = model->named_parameters();
   ASSERT_NE(params.find("head.blocks.0.norm2.linear.weight"), nullptr);  // adaptive norms, not LayerNorms
   EXPECT_EQ(params.find("head.blocks.0.norm2.weight"), nullptr);
@@ -348,13 +349,16 @@ TEST_F(PolicyFamiliesTest, AdaLnFlowHeadStartsAsIdentityBlocksAndLearnsTheContex
   }
   torch::NoGradGuard g;
   EXPECT_FALSE(torch::equal(model->predict_action(batch, o), model->predict_action(other_image, o)));
-  FLUXVLA_EXPECT_THROW_WITH(build("{type: FlowMatchingPolicy, time_conditioning: adaLN-zero}"), ConfigError,
-                            "time_conditioning");
+  FLUXVLA_EXPECT_THROW_WITH(
+      build(
+          "{type: FlowMatchingPolicy, head: {type: CrossAttentionFlowHead, time_conditioning: adaLN-zero}}"),
+      ConfigError, "time_conditioning");
 }
 
 TEST_F(PolicyFamiliesTest, PerEmbodimentLayersAreSelectedBySampleSource) {
   auto model = build(
-      "{type: FlowMatchingPolicy, width: 32, depth: 1, heads: 4, vision: {type: ConvEncoder, channels: [4]}, "
+      "{type: FlowMatchingPolicy, width: 32, head: {type: CrossAttentionFlowHead, depth: 1, heads: 4}, "
+      "vision: {type: ConvEncoder, channels: [4]}, "
       "embodiments: [arm, "
       "humanoid]}");
   const auto params = model->named_parameters();
@@ -388,14 +392,22 @@ TEST_F(PolicyFamiliesTest, PerEmbodimentLayersAreSelectedBySampleSource) {
 }
 
 TEST_F(PolicyFamiliesTest, FlowPolicyOverfitsATinyBatch) {
-  for (const char* conditioning : {"add", "adaln"}) {
-    SCOPED_TRACE(conditioning);
-    auto model = build(fmt::format(
-        "{{type: FlowMatchingPolicy, width: 64, depth: 2, vision: {{type: ConvEncoder, channels: [8]}}, "
-        "rtc_max_delay: 3, time_conditioning: {}}}",
-        conditioning));
+  for (const char* head : {"{type: CrossAttentionFlowHead, depth: 2}",
+                           "{type: CrossAttentionFlowHead, depth: 2, time_conditioning: adaln}",
+                           "{type: MlpFlowHead, hidden: 128}"}) {
+    SCOPED_TRACE(head);
+    auto model =
+        build(fmt::format("{{type: FlowMatchingPolicy, width: 64, vision: {{type: ConvEncoder, channels: "
+                          "[8]}}, rtc_max_delay: 3, "
+                          "head: {}}}",
+                          head));
     overfit_flow(*model);
   }
+  FLUXVLA_EXPECT_THROW_WITH(
+      build("{type: FlowMatchingPolicy, width: 30, head: {type: CrossAttentionFlowHead, heads: 4}}"),
+      ConfigError, "width 30 must be a multiple of heads 4");
+  FLUXVLA_EXPECT_THROW_WITH(build("{type: FlowMatchingPolicy, head: {type: DitHead}}"), ConfigError,
+                            "DitHead", "CrossAttentionFlowHead");
 }
 
 void PolicyFamiliesTest::overfit_flow(VLA& flow) {

@@ -9,6 +9,7 @@
 #include "fluxvla/models/flow_matching.h"
 #include "fluxvla/models/linear.h"
 #include "fluxvla/models/norm.h"
+#include "fluxvla/models/policies/flow_head.h"
 #include "fluxvla/models/time_embedding.h"
 #include "fluxvla/models/vla.h"
 
@@ -35,14 +36,13 @@ namespace {
 
 constexpr const char* kDefaultVision = "{type: ConvEncoder, channels: [16, 32], pooling: mean}";
 constexpr const char* kDefaultLanguage = "{type: TokenEmbedding}";
+constexpr const char* kDefaultHead = "{type: CrossAttentionFlowHead}";
 
 struct FlowMatchingPolicyOptions {
   int64_t width = 64;
-  int64_t depth = 2;
-  int64_t heads = 4;
   Component<VisionEncoder> vision{parse_yaml(kDefaultVision), ""};
   Component<TextEncoder> language{parse_yaml(kDefaultLanguage), ""};
-  TimeConditioning time_conditioning = TimeConditioning::kAdd;
+  Component<FlowHead> head{parse_yaml(kDefaultHead), ""};
   std::vector<std::string> embodiments;
   FlowOptions flow;
   std::vector<std::string> freeze;
@@ -50,17 +50,15 @@ struct FlowMatchingPolicyOptions {
   template <class V>
   void visit(V& v) {
     v.field("width", &width, "Token width of context and flow head.");
-    v.field("depth", &depth, "Flow-head blocks (self-attention, cross-attention, MLP).");
-    v.field("heads", &heads, "Attention heads (width must divide).");
     v.field("vision", &vision,
             "Camera encoder, one per camera (a VisionEncoder: ConvEncoder, SiglipVision, ResNetVision); "
             "each frame's tokens are projected to `width` (camera_proj) and join the context.");
     v.field("language", &language,
             "Prompt encoder (a TextEncoder: TokenEmbedding, TransformerTextEncoder); its tokens, padding "
             "masked, join the context (projected by text_proj when its width differs).");
-    v.field("time_conditioning", &time_conditioning,
-            "add: the time embedding is added to the action tokens; adaln: every block's norms are "
-            "modulated by it (adaptive LayerNorm with zero-initialized scale / shift / gate, GR00T's DiT).");
+    v.field("head", &head,
+            "The flow head (a FlowHead: CrossAttentionFlowHead, MlpFlowHead) predicting the velocity of "
+            "the noisy chunk from the context tokens.");
     v.field("embodiments", &embodiments,
             "Two or more: per-embodiment state encoder, action encoder and velocity decoder (GR00T's "
             "category-specific layers), selected by each sample's `source` (its stats_group); empty: "
@@ -71,10 +69,7 @@ struct FlowMatchingPolicyOptions {
     v.field("lora", &lora, "LoRA adapters on linear layers (merged into the weights on artifact export).");
   }
   void validate() const {
-    if (width < 1 || depth < 1 || heads < 1 || width % heads != 0) {
-      throw ConfigError(
-          fmt::format("width {} must be a positive multiple of heads {}; depth >= 1", width, heads));
-    }
+    if (width < 1) throw ConfigError(fmt::format("width: {} must be >= 1", width));
     flow.validate();
     for (size_t i = 0; i < embodiments.size(); ++i) {
       for (size_t j = 0; j < i; ++j) {
@@ -186,36 +181,56 @@ class FlowBlockImpl : public torch::nn::Module {
 };
 TORCH_MODULE(FlowBlock);
 
-// The flow head: noisy chunk tokens (+ position; + time embedding, or adaLN on it) -> blocks ->
-// velocity.
-class FlowHeadImpl : public torch::nn::Module {
+struct CrossAttentionFlowHeadOptions {
+  int64_t depth = 2;
+  int64_t heads = 4;
+  TimeConditioning time_conditioning = TimeConditioning::kAdd;
+  template <class V>
+  void visit(V& v) {
+    v.field("depth", &depth, "Blocks (self-attention, cross-attention to the context, MLP).");
+    v.field("heads", &heads, "Attention heads (the policy width must be a multiple).");
+    v.field("time_conditioning", &time_conditioning,
+            "add: the time embedding is added to the action tokens; adaln: every block's norms are "
+            "modulated by it (adaptive LayerNorm with zero-initialized scale / shift / gate, GR00T's DiT).");
+  }
+  void validate() const {
+    if (depth < 1 || heads < 1)
+      throw ConfigError(fmt::format("depth {} and heads {} must be >= 1", depth, heads));
+  }
+};
+
+// Noisy chunk tokens (+ position; + time embedding, or adaLN on it) -> blocks -> velocity.
+class CrossAttentionFlowHead final : public FlowHead {
  public:
-  FlowHeadImpl(int64_t width, int64_t depth, int64_t heads, int64_t horizon, int64_t action_dim,
-               bool adaptive, int64_t embodiments)
-      : width_(width), adaptive_(adaptive) {
-    action_in.create(*this, "action_in", embodiments, action_dim, width);
-    action_position = register_parameter("action_position", torch::randn({horizon, width}) * 0.02);
+  using Options = CrossAttentionFlowHeadOptions;
+  CrossAttentionFlowHead(Options o, const FlowHeadGeometry& g)
+      : width_(g.context_width), adaptive_(o.time_conditioning == TimeConditioning::kAdaLN) {
+    const int64_t width = g.context_width;
+    if (width < 1 || width % o.heads != 0) {
+      throw ConfigError(
+          fmt::format("heads: the context width {} must be a multiple of heads {}", width, o.heads));
+    }
+    action_in.create(*this, "action_in", g.embodiments, g.action_dim, width);
+    action_position = register_parameter("action_position", torch::randn({g.horizon, width}) * 0.02);
     time_mlp1 = register_module("time_mlp1", Linear(width, width));
     time_mlp2 = register_module("time_mlp2", Linear(width, width));
     blocks = register_module("blocks", torch::nn::ModuleList());
-    for (int64_t k = 0; k < depth; ++k) blocks->push_back(FlowBlock(width, heads, adaptive));
-    if (adaptive) {
-      AdaptiveNormOptions o;
-      o.dim = width;
-      o.cond_dim = width;
-      o.norm = NormKind::kLayerNorm;
-      o.eps = 1e-5;
-      o.cond_activation = Activation::kSilu;
-      final_adaptive_norm = register_module("final_norm", AdaptiveNorm(o));
+    for (int64_t k = 0; k < o.depth; ++k) blocks->push_back(FlowBlock(width, o.heads, adaptive_));
+    if (adaptive_) {
+      AdaptiveNormOptions n;
+      n.dim = width;
+      n.cond_dim = width;
+      n.norm = NormKind::kLayerNorm;
+      n.eps = 1e-5;
+      n.cond_activation = Activation::kSilu;
+      final_adaptive_norm = register_module("final_norm", AdaptiveNorm(n));
     } else {
       final_norm = register_module("final_norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})));
     }
-    velocity_out.create(*this, "velocity_out", embodiments, width, action_dim);
+    velocity_out.create(*this, "velocity_out", g.embodiments, width, g.action_dim);
   }
-  // x [B, H, D], t [B, H], ctx [B, N, W], ctx_mask [B, N], embodiment [B] or undefined
-  // -> velocity [B, H, D]
-  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& ctx,
-                        const torch::Tensor& ctx_mask, const torch::Tensor& embodiment) {
+  torch::Tensor velocity(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& ctx,
+                         const torch::Tensor& ctx_mask, const torch::Tensor& embodiment) override {
     const int64_t b = x.size(0), h = x.size(1);
     const torch::Tensor te =
         sinusoidal_embedding(t.reshape({-1}), SinusoidalEmbeddingOptions::pi0(width_)).view({b, h, width_});
@@ -238,7 +253,57 @@ class FlowHeadImpl : public torch::nn::Module {
   int64_t width_;
   bool adaptive_;
 };
-TORCH_MODULE(FlowHead);
+
+struct MlpFlowHeadOptions {
+  int64_t hidden = 256;
+  int64_t depth = 2;
+  template <class V>
+  void visit(V& v) {
+    v.field("hidden", &hidden, "Width of the per-token MLP.");
+    v.field("depth", &depth, "Hidden layers of the MLP (>= 1).");
+  }
+  void validate() const {
+    if (hidden < 1 || depth < 1)
+      throw ConfigError(fmt::format("hidden {} and depth {} must be >= 1", hidden, depth));
+  }
+};
+
+// Per action token: action_in(x) + position + time_mlp(time embedding) + context_proj(masked mean of
+// the context) -> ReLU MLP -> velocity. No attention between tokens or to single context tokens.
+class MlpFlowHead final : public FlowHead {
+ public:
+  using Options = MlpFlowHeadOptions;
+  MlpFlowHead(Options o, const FlowHeadGeometry& g) : hidden_(o.hidden) {
+    action_in.create(*this, "action_in", g.embodiments, g.action_dim, o.hidden);
+    action_position = register_parameter("action_position", torch::randn({g.horizon, o.hidden}) * 0.02);
+    time_mlp = register_module("time_mlp", Linear(o.hidden, o.hidden));
+    context_proj = register_module("context_proj", Linear(g.context_width, o.hidden));
+    trunk = register_module("trunk", torch::nn::Sequential());
+    for (int64_t k = 0; k < o.depth; ++k) {
+      trunk->push_back(Linear(o.hidden, o.hidden));
+      trunk->push_back(torch::nn::Functional(torch::relu));
+    }
+    velocity_out.create(*this, "velocity_out", g.embodiments, o.hidden, g.action_dim);
+  }
+  torch::Tensor velocity(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& ctx,
+                         const torch::Tensor& ctx_mask, const torch::Tensor& embodiment) override {
+    const int64_t b = x.size(0), h = x.size(1);
+    const torch::Tensor te =
+        sinusoidal_embedding(t.reshape({-1}), SinusoidalEmbeddingOptions::pi0(hidden_)).view({b, h, hidden_});
+    const torch::Tensor m = ctx_mask.to(ctx.scalar_type()).unsqueeze(-1);
+    const torch::Tensor pooled = (ctx * m).sum(1) / m.sum(1).clamp_min(1.0);  // [B, W]
+    const torch::Tensor z = action_in(x, embodiment) + action_position.unsqueeze(0) +
+                            torch::silu(time_mlp->forward(te)) + context_proj->forward(pooled).unsqueeze(1);
+    return velocity_out(trunk->forward(z), embodiment);
+  }
+  EmbodimentLinear action_in, velocity_out;
+  Linear time_mlp{nullptr}, context_proj{nullptr};
+  torch::Tensor action_position;
+  torch::nn::Sequential trunk{nullptr};
+
+ private:
+  int64_t hidden_;
+};
 
 class FlowMatchingPolicy final : public VLA {
  public:
@@ -273,9 +338,8 @@ class FlowMatchingPolicy final : public VLA {
     if (!cameras_ && !state_proj_ && !language_) {
       throw ConfigError("FlowMatchingPolicy: the batch has no cameras, state or prompt to condition on");
     }
-    head_ =
-        register_module("head", FlowHead(w, o_.depth, o_.heads, env_.action_horizon, env_.action_dim,
-                                         o_.time_conditioning == TimeConditioning::kAdaLN, embodiments()));
+    head_ = build_slot(*this, "head", ctx, o_.head, kDefaultHead,
+                       FlowHeadGeometry{env_.action_horizon, env_.action_dim, w, embodiments()});
     freeze(o_.freeze);
     apply_lora(*this, o_.lora);
   }
@@ -285,6 +349,7 @@ class FlowMatchingPolicy final : public VLA {
     for (const auto& c : named_children()) out.push_back(c.key());
     return out;
   }
+  std::vector<std::string> wrap_units() const override { return {"cameras.*", "head"}; }
 
   ForwardOutput forward(const Batch& batch) override {
     const torch::Tensor a = batch.at("action").to(torch::kFloat32);
@@ -296,7 +361,7 @@ class FlowMatchingPolicy final : public VLA {
     const torch::Tensor embodiment = embodiment_ids(batch);
     const auto [ctx, ctx_mask] = context(batch, embodiment);
     const FlowTrainingSample sample = flow_training_sample(a, o_.flow);
-    return flow_matching_loss(head_->forward(sample.x, sample.t, ctx, ctx_mask, embodiment), sample, batch);
+    return flow_matching_loss(head_->velocity(sample.x, sample.t, ctx, ctx_mask, embodiment), sample, batch);
   }
 
   torch::Tensor predict_action(const Batch& batch, const PredictOptions& options) override {
@@ -304,7 +369,7 @@ class FlowMatchingPolicy final : public VLA {
     const torch::Tensor embodiment = embodiment_ids(batch);
     const auto [ctx, ctx_mask] = context(batch, embodiment);
     const VelocityFn v = [&](const torch::Tensor& x, const torch::Tensor& t) {
-      return head_->forward(x, t, ctx, ctx_mask, embodiment);
+      return head_->velocity(x, t, ctx, ctx_mask, embodiment);
     };
     return flow_sample_actions(v, ctx.size(0), env_.action_horizon, env_.action_dim, o_.flow.num_steps,
                                o_.flow.convention, options, "FlowMatchingPolicy");
@@ -370,12 +435,21 @@ class FlowMatchingPolicy final : public VLA {
   EmbodimentLinear state_proj_;
   std::shared_ptr<TextEncoder> language_;
   Linear text_proj_{nullptr};
-  FlowHead head_{nullptr};
+  std::shared_ptr<FlowHead> head_;
 };
 
 }  // namespace
 
 void register_flow_matching_policy(Registry& registry) {
+  registry.declare_category<FlowHead>(
+      "Flow heads of FlowMatchingPolicy: velocity of the noisy action chunk from the context tokens.",
+      "models");
+  registry.add<FlowHead, CrossAttentionFlowHead>(
+      "CrossAttentionFlowHead",
+      "Action tokens with self-attention, cross-attention to the context and an MLP per block; time added or "
+      "adaLN-Zero (GR00T's DiT pattern).");
+  registry.add<FlowHead, MlpFlowHead>("MlpFlowHead",
+                                      "Per-token MLP over action, position, time and the pooled context.");
   registry.add<VLA, FlowMatchingPolicy>(
       "FlowMatchingPolicy",
       "Context tokens (cameras, state, prompt) + a cross-attending flow-matching head; pi0 or GR00T "

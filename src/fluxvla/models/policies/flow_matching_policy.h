@@ -5,13 +5,9 @@
 // VisionEncoder per camera, default ConvEncoder with one pooled token) through camera_proj, one
 // state token (the state window flattened -> Linear, per embodiment when `embodiments` lists two
 // or more), the prompt's tokens from the `language` slot (a TextEncoder, default TokenEmbedding
-// with learned positions; padding masked), through text_proj when its width differs. Flow head: the noisy action chunk as H tokens (Linear +
-// learned position + the sinusoidal embedding of each position's time through an MLP), `depth`
-// pre-norm blocks of self-attention, cross-attention to the context and an MLP, then a Linear to
-// the velocity [B, H, D_a]. `time_conditioning`: `add` adds the time embedding to the action
-// tokens; `adaln` instead modulates every block's three norms and the final norm with it
-// (adaptive LayerNorm, SiLU on the condition, zero-initialized scale / shift / gate — GR00T's
-// DiT / adaLN-Zero), per token, so RTC's clean prefix positions get their own modulation.
+// with learned positions; padding masked), through text_proj when its width differs.
+// Flow head: the `head` slot (flow_head.h: CrossAttentionFlowHead, default, GR00T's DiT pattern with
+// `time_conditioning` add or adaLN-Zero; MlpFlowHead), velocity [B, H, D_a] of the noisy chunk.
 // Training: flow_interpolate with times from flow_sample_time, training-time RTC when
 // rtc_max_delay > 1, loss = squared velocity error over valid positions (not padded, not RTC
 // prefix), per-sample mean, weighted batch mean. Inference: `num_steps` Euler steps from noise
