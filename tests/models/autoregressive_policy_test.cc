@@ -17,39 +17,16 @@
 #include "fluxvla/models/policies/autoregressive_policy.h"
 #include "fluxvla/models/vla.h"
 #include "fluxvla/models/weights.h"
+#include "policy_fixtures.h"
 #include "test_support.h"
 
 namespace fluxvla::models {
 namespace {
 
-ModelEnv tiny_env() {
-  ModelEnv e;
-  e.action_dim = 4;
-  e.action_horizon = 5;
-  e.state_dim = 3;
-  e.state_history = 2;
-  e.cameras = {"observation.images.top"};
-  e.camera_frames = 1;
-  e.image_height = 16;
-  e.image_width = 16;
-  e.max_prompt_length = 6;
-  e.vocab_size = 50;
-  return e;
-}
+using testing_fixtures::tiny_env;
 
 // Actions uniform in [-1.2, 1.2] so that some clip at the bin range [-1, 1].
-Batch tiny_batch(int64_t b, uint64_t seed) {
-  torch::manual_seed(seed);
-  Batch batch;
-  batch.size = b;
-  batch.tensors["observation.state"] = torch::randn({b, 2, 3});
-  batch.tensors["observation.images.top"] = torch::rand({b, 1, 3, 16, 16}) * 2 - 1;
-  batch.tensors["lang.tokens"] = torch::randint(0, 50, {b, 6}, torch::kLong);
-  batch.tensors["lang.mask"] = torch::ones({b, 6}, torch::kBool);
-  batch.tensors["action"] = torch::rand({b, 5, 4}) * 2.4 - 1.2;
-  batch.tensors["action_is_pad"] = torch::zeros({b, 5}, torch::kBool);
-  return batch;
-}
+Batch tiny_batch(int64_t b, uint64_t seed) { return testing_fixtures::tiny_batch(b, seed, {2, false, 1.2}); }
 
 Batch slice(const Batch& batch, int64_t i) {
   Batch out;

@@ -10,39 +10,15 @@
 #include "fluxvla/models/action_expert.h"
 #include "fluxvla/models/vla.h"
 #include "fluxvla/models/weights.h"
+#include "policy_fixtures.h"
 #include "test_support.h"
 
 namespace fluxvla::models {
 namespace {
 
-ModelEnv pi0_env() {
-  ModelEnv e;
-  e.action_dim = 4;
-  e.action_horizon = 5;
-  e.state_dim = 3;
-  e.state_history = 1;
-  e.cameras = {"observation.images.top"};
-  e.camera_frames = 1;
-  e.image_height = 16;
-  e.image_width = 16;
-  e.max_prompt_length = 6;
-  e.vocab_size = 50;
-  return e;
-}
-
-Batch pi0_batch(int64_t b, uint64_t seed) {
-  torch::manual_seed(seed);
-  Batch batch;
-  batch.size = b;
-  batch.tensors["observation.state"] = torch::randn({b, 1, 3});
-  batch.tensors["observation.images.top"] = torch::rand({b, 1, 3, 16, 16}) * 2 - 1;
-  batch.tensors["lang.tokens"] = torch::randint(0, 50, {b, 6}, torch::kLong);
-  // Right padding of different lengths.
-  batch.tensors["lang.mask"] = torch::arange(6).unsqueeze(0) < torch::randint(2, 7, {b, 1});
-  batch.tensors["action"] = torch::randn({b, 5, 4});
-  batch.tensors["action_is_pad"] = torch::zeros({b, 5}, torch::kBool);
-  return batch;
-}
+ModelEnv pi0_env() { return testing_fixtures::tiny_env(/*state_history=*/1); }
+// Right-padded prompts of different lengths.
+Batch pi0_batch(int64_t b, uint64_t seed) { return testing_fixtures::tiny_batch(b, seed, {1, true, 0.0}); }
 
 std::string config(const std::string& variant, const std::string& extra = "") {
   return fmt::format(

@@ -12,38 +12,14 @@
 #include "fluxvla/models/flow_matching.h"
 #include "fluxvla/models/vla.h"
 #include "fluxvla/models/weights.h"
+#include "policy_fixtures.h"
 #include "test_support.h"
 
 namespace fluxvla::models {
 namespace {
 
-ModelEnv tiny_env() {
-  ModelEnv e;
-  e.action_dim = 4;
-  e.action_horizon = 5;
-  e.state_dim = 3;
-  e.state_history = 2;
-  e.cameras = {"observation.images.top"};
-  e.camera_frames = 1;
-  e.image_height = 16;
-  e.image_width = 16;
-  e.max_prompt_length = 6;
-  e.vocab_size = 50;
-  return e;
-}
-
-Batch tiny_batch(int64_t b, uint64_t seed) {
-  torch::manual_seed(seed);
-  Batch batch;
-  batch.size = b;
-  batch.tensors["observation.state"] = torch::randn({b, 2, 3});
-  batch.tensors["observation.images.top"] = torch::rand({b, 1, 3, 16, 16}) * 2 - 1;
-  batch.tensors["lang.tokens"] = torch::randint(0, 50, {b, 6}, torch::kLong);
-  batch.tensors["lang.mask"] = torch::ones({b, 6}, torch::kBool);
-  batch.tensors["action"] = torch::randn({b, 5, 4});
-  batch.tensors["action_is_pad"] = torch::zeros({b, 5}, torch::kBool);
-  return batch;
-}
+using testing_fixtures::tiny_batch;
+using testing_fixtures::tiny_env;
 
 class PolicyFamiliesTest : public testing::FluxvlaTest {
  protected:
@@ -429,6 +405,41 @@ void PolicyFamiliesTest::overfit_flow(VLA& flow) {
   o.noise_seed = 1;
   const double err = (model->predict_action(batch, o) - batch.at("action")).abs().mean().item<double>();
   EXPECT_LT(err, 0.3) << "mean |sampled - target| " << err;
+}
+
+}  // namespace
+}  // namespace fluxvla::models
+
+namespace fluxvla::models {
+namespace {
+
+// Every family's declared wrap units and freezable modules name real submodules.
+TEST_F(PolicyFamiliesTest, WrapUnitsAndFreezableModulesNameRealSubmodules) {
+  for (const char* yaml :
+       {kConfig, kFlow,
+        "{type: Pi0Policy, width: 32, heads: 4, head_dim: 8, expert_width: 16, "
+        "vision: {type: SiglipVision, patch_size: 4, width: 16, heads: 2}}",
+        "{type: AutoregressivePolicy, width: 32, heads: 4, bins: {num_bins: 16}, "
+        "vision: {type: SiglipVision, patch_size: 4, width: 16, heads: 2}}"}) {
+    SCOPED_TRACE(yaml);
+    auto model = build(yaml);
+    std::vector<std::string> names;
+    for (const auto& m : model->named_modules("", /*include_self=*/false)) names.push_back(m.key());
+    const auto units = model->wrap_units();
+    EXPECT_FALSE(units.empty());
+    for (const std::string& unit : units) {
+      const bool found = std::any_of(names.begin(), names.end(),
+                                     [&](const std::string& n) { return n == unit || match_name_pattern(unit, n); });
+      EXPECT_TRUE(found) << "wrap unit '" << unit << "' matches no submodule";
+    }
+    for (const std::string& m : model->freezable_modules()) {
+      auto fresh = build(yaml);
+      fresh->freeze({m});
+      int64_t frozen = 0;
+      for (const auto& p : fresh->parameters()) frozen += !p.requires_grad();
+      EXPECT_GT(frozen, 0) << "freezing '" << m << "' froze nothing";
+    }
+  }
 }
 
 }  // namespace

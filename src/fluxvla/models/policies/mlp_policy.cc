@@ -79,6 +79,7 @@ class MlpPolicy final : public VLA {
     apply_lora(*this, o_.lora);
   }
 
+  std::vector<std::string> wrap_units() const override { return {"cameras.*", "trunk"}; }
   std::vector<std::string> freezable_modules() const override {
     std::vector<std::string> out;
     for (const auto& c : named_children()) {
