@@ -10,6 +10,7 @@
 #include "fluxvla/core/config_io.h"
 #include "fluxvla/core/error.h"
 #include "fluxvla/models/flow_matching.h"
+#include "fluxvla/models/linear.h"
 #include "fluxvla/models/vla.h"
 #include "fluxvla/models/weights.h"
 #include "policy_fixtures.h"
@@ -415,12 +416,11 @@ namespace {
 
 // Every family's declared wrap units and freezable modules name real submodules.
 TEST_F(PolicyFamiliesTest, WrapUnitsAndFreezableModulesNameRealSubmodules) {
-  for (const char* yaml :
-       {kConfig, kFlow,
-        "{type: Pi0Policy, width: 32, heads: 4, head_dim: 8, expert_width: 16, "
-        "vision: {type: SiglipVision, patch_size: 4, width: 16, heads: 2}}",
-        "{type: AutoregressivePolicy, width: 32, heads: 4, bins: {num_bins: 16}, "
-        "vision: {type: SiglipVision, patch_size: 4, width: 16, heads: 2}}"}) {
+  for (const char* yaml : {kConfig, kFlow,
+                           "{type: Pi0Policy, width: 32, heads: 4, head_dim: 8, expert_width: 16, "
+                           "vision: {type: SiglipVision, patch_size: 4, width: 16, heads: 2}}",
+                           "{type: AutoregressivePolicy, width: 32, heads: 4, bins: {num_bins: 16}, "
+                           "vision: {type: SiglipVision, patch_size: 4, width: 16, heads: 2}}"}) {
     SCOPED_TRACE(yaml);
     auto model = build(yaml);
     std::vector<std::string> names;
@@ -428,8 +428,9 @@ TEST_F(PolicyFamiliesTest, WrapUnitsAndFreezableModulesNameRealSubmodules) {
     const auto units = model->wrap_units();
     EXPECT_FALSE(units.empty());
     for (const std::string& unit : units) {
-      const bool found = std::any_of(names.begin(), names.end(),
-                                     [&](const std::string& n) { return n == unit || match_name_pattern(unit, n); });
+      const bool found = std::any_of(names.begin(), names.end(), [&](const std::string& n) {
+        return n == unit || match_name_pattern(unit, n);
+      });
       EXPECT_TRUE(found) << "wrap unit '" << unit << "' matches no submodule";
     }
     for (const std::string& m : model->freezable_modules()) {
@@ -439,6 +440,46 @@ TEST_F(PolicyFamiliesTest, WrapUnitsAndFreezableModulesNameRealSubmodules) {
       for (const auto& p : fresh->parameters()) frozen += !p.requires_grad();
       EXPECT_GT(frozen, 0) << "freezing '" << m << "' froze nothing";
     }
+  }
+}
+
+// model.lora works in every family: adapters on the named layers, only they (and what the family
+// does not freeze) train, and a merged copy predicts the same.
+TEST_F(PolicyFamiliesTest, EveryFamilyTakesLoraAdapters) {
+  const std::string lora = "lora: {targets: [q_proj, v_proj], rank: 2, alpha: 4}";
+  for (const std::string& yaml :
+       {std::string("{type: MlpPolicy, hidden: 32, vision: {type: ConvEncoder, channels: [4]}, "
+                    "lora: {targets: ['trunk.*'], rank: 2, alpha: 4}}"),
+        std::string(
+            "{type: FlowMatchingPolicy, width: 32, head: {type: CrossAttentionFlowHead, depth: 1}, ") +
+            lora + "}",
+        "{type: Pi0Policy, width: 32, heads: 4, head_dim: 8, expert_width: 16, "
+        "vision: {type: SiglipVision, patch_size: 4, width: 16, heads: 2}, " +
+            lora + "}",
+        "{type: AutoregressivePolicy, width: 32, heads: 4, bins: {num_bins: 16}, "
+        "vision: {type: SiglipVision, patch_size: 4, width: 16, heads: 2}, " +
+            lora + "}"}) {
+    SCOPED_TRACE(yaml);
+    auto model = build(yaml);
+    int64_t adapters = 0;
+    for (const auto& p : model->named_parameters()) {
+      if (p.key().find(".lora_") != std::string::npos) {
+        ++adapters;
+        EXPECT_TRUE(p.value().requires_grad()) << p.key();
+      }
+    }
+    EXPECT_GE(adapters, 4);
+    torch::NoGradGuard g;
+    for (auto& p : model->named_parameters()) {
+      if (p.key().find("lora_B") != std::string::npos) p.value().normal_(0, 0.3);
+    }
+    model->eval();
+    PredictOptions o;
+    o.noise_seed = 2;
+    const Batch batch = tiny_batch(2, 5);
+    const torch::Tensor adapted = model->predict_action(batch, o);
+    EXPECT_GE(merge_lora(*model), 2);
+    EXPECT_TRUE(torch::allclose(model->predict_action(batch, o), adapted, 1e-4, 1e-4));
   }
 }
 

@@ -9,6 +9,7 @@
 #include "fluxvla/models/decoder.h"
 #include "fluxvla/models/encoders.h"
 #include "fluxvla/models/kv_cache.h"
+#include "fluxvla/models/linear.h"
 #include "fluxvla/models/vision.h"
 #include "fluxvla/models/vla.h"
 
@@ -83,6 +84,7 @@ struct AutoregressivePolicyOptions {
   data::ActionBinOptions bins;
   bool use_kv_cache = true;
   std::vector<std::string> freeze;
+  LoraOptions lora;
 
   template <class V>
   void visit(V& v) {
@@ -105,6 +107,7 @@ struct AutoregressivePolicyOptions {
     v.field("use_kv_cache", &use_kv_cache,
             "Greedy decoding with a KV cache (false: recompute the whole sequence per token; validation).");
     v.field("freeze", &freeze, "Submodules to freeze: vision, projector, state_proj, decoder, lm_head.");
+    v.field("lora", &lora, "LoRA adapters on linear layers (merged into the weights on artifact export).");
   }
   void validate() const {
     if (width < 1 || heads < 1 || width % heads != 0 || (width / heads) % 2 != 0) {
@@ -132,11 +135,11 @@ struct AutoregressivePolicyOptions {
 class ProjectorImpl : public torch::nn::Module {
  public:
   ProjectorImpl(int64_t in, int64_t out) {
-    fc1 = register_module("fc1", torch::nn::Linear(in, out));
-    fc2 = register_module("fc2", torch::nn::Linear(out, out));
+    fc1 = register_module("fc1", Linear(in, out));
+    fc2 = register_module("fc2", Linear(out, out));
   }
   torch::Tensor forward(const torch::Tensor& x) { return fc2->forward(torch::gelu(fc1->forward(x))); }
-  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+  Linear fc1{nullptr}, fc2{nullptr};
 };
 TORCH_MODULE(Projector);
 
@@ -180,8 +183,8 @@ class AutoregressivePolicy final : public VLA {
       projector_ = register_module("projector", Projector(features, w));
     }
     if (o_.use_state && env_.state_dim > 0) {
-      state_proj_ = register_module(
-          "state_proj", torch::nn::Linear(env_.state_dim * std::max<int64_t>(1, env_.state_history), w));
+      state_proj_ =
+          register_module("state_proj", Linear(env_.state_dim * std::max<int64_t>(1, env_.state_history), w));
     }
     if (!projector_ && !state_proj_ && env_.max_prompt_length == 0) {
       throw ConfigError(
@@ -197,10 +200,10 @@ class AutoregressivePolicy final : public VLA {
     d.num_layers = o_.depth;
     d.apply_family(decoder_family_from_name(o_.family));
     decoder_ = register_module("decoder", DecoderModel(d));
-    lm_head_ =
-        register_module("lm_head", torch::nn::Linear(torch::nn::LinearOptions(w, d.vocab_size).bias(false)));
+    lm_head_ = register_module("lm_head", Linear(torch::nn::LinearOptions(w, d.vocab_size).bias(false)));
     fill_token_ = tokenizer_.token(0.0);
     freeze(o_.freeze);
+    apply_lora(*this, o_.lora);
   }
 
   std::vector<std::string> freezable_modules() const override {
@@ -406,9 +409,9 @@ class AutoregressivePolicy final : public VLA {
   int64_t fill_token_ = 0;
   std::shared_ptr<VisionEncoder> vision_;
   Projector projector_{nullptr};
-  torch::nn::Linear state_proj_{nullptr};
+  Linear state_proj_{nullptr};
   DecoderModel decoder_{nullptr};
-  torch::nn::Linear lm_head_{nullptr};
+  Linear lm_head_{nullptr};
 };
 
 }  // namespace
