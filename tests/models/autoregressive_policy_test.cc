@@ -313,19 +313,9 @@ TEST_F(AutoregressivePolicyTest, OverfitsATinyBatchAndGreedyDecodingReproducesIt
   auto model =
       build(config({{"width", "64"}, {"heads", "4"}, {"depth", "2"}, {"intermediate_size", "128"}}), 1);
   const Batch batch = tiny_batch(8, 11);
-  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(3e-3));
-  double first = 0, last = 0, accuracy = 0;
-  for (int step = 0; step < 150; ++step) {
-    opt.zero_grad();
-    const ForwardOutput out = model->forward(batch);
-    out.loss.backward();
-    opt.step();
-    if (step == 0) first = out.loss.item<double>();
-    last = out.loss.item<double>();
-    accuracy = out.metrics[1].second;
-  }
+  const auto [first, last, metrics] = testing_fixtures::overfit(*model, batch, 150, 3e-3, 1);
   EXPECT_LT(last, first / 10) << "first " << first << " last " << last;
-  EXPECT_GT(accuracy, 0.9);
+  EXPECT_GT(metrics[1].second, 0.9);  // token_accuracy
   // Greedy decoding (no teacher forcing) reproduces the memorized tokens: compare bin centres.
   const data::ActionBinTokenizer tok(data::ActionBinOptions{32, -1.0, 1.0}, 50 + 32);
   const torch::Tensor target =

@@ -6,6 +6,7 @@
 #include "fluxvla/core/error.h"
 #include "fluxvla/models/encoders.h"
 #include "fluxvla/models/vla.h"
+#include "policy_fixtures.h"
 #include "test_support.h"
 
 namespace fluxvla::models {
@@ -121,16 +122,7 @@ TEST_F(EncodersTest, FlowPolicyTrainsWithNonDefaultSlots) {
   batch.tensors["lang.tokens"] = torch::randint(0, 30, {8, 5}, torch::kLong);
   batch.tensors["lang.mask"] = torch::ones({8, 5}, torch::kBool);
   batch.tensors["action"] = torch::randn({8, 4, 3});
-  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(3e-3));
-  double first = 0, last = 0;
-  for (int step = 0; step < 300; ++step) {
-    opt.zero_grad();
-    const ForwardOutput out = model->forward(batch);
-    out.loss.backward();
-    opt.step();
-    if (step < 20) first += out.loss.item<double>() / 20;
-    if (step >= 280) last += out.loss.item<double>() / 20;
-  }
+  const auto [first, last, metrics] = testing_fixtures::overfit(*model, batch, 300, 3e-3, 20);
   EXPECT_LT(last, first / 5) << "first " << first << " last " << last;
 }
 

@@ -204,16 +204,7 @@ TEST_F(Pi0PolicyTest, OverfitsATinyBatch) {
     SCOPED_TRACE(variant);
     auto model = build(config(variant));
     const Batch batch = pi0_batch(8, 11);
-    torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(3e-3));
-    double first = 0, last = 0;
-    for (int step = 0; step < 400; ++step) {
-      opt.zero_grad();
-      const ForwardOutput out = model->forward(batch);
-      out.loss.backward();
-      opt.step();
-      if (step < 20) first += out.loss.item<double>() / 20;
-      if (step >= 380) last += out.loss.item<double>() / 20;
-    }
+    const auto [first, last, metrics] = testing_fixtures::overfit(*model, batch, 400, 3e-3, 20);
     EXPECT_LT(last, first / 10) << "first " << first << " last " << last;
     PredictOptions o;
     o.noise_seed = 1;

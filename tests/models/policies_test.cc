@@ -115,16 +115,7 @@ TEST_F(PolicyFamiliesTest, FreezingNamesModulesAndParameterGroupsSkipDecayOnBias
 TEST_F(PolicyFamiliesTest, OverfitsATinyBatch) {
   auto model = build(kConfig);
   const Batch batch = tiny_batch(8, 11);
-  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(3e-3));
-  double first = 0, last = 0;
-  for (int step = 0; step < 400; ++step) {
-    opt.zero_grad();
-    const ForwardOutput out = model->forward(batch);
-    out.loss.backward();
-    opt.step();
-    if (step == 0) first = out.loss.item<double>();
-    last = out.loss.item<double>();
-  }
+  const auto [first, last, metrics] = testing_fixtures::overfit(*model, batch, 400, 3e-3, 1);
   EXPECT_LT(last, first / 10) << "first " << first << " last " << last;
 }
 
@@ -390,16 +381,7 @@ TEST_F(PolicyFamiliesTest, FlowPolicyOverfitsATinyBatch) {
 void PolicyFamiliesTest::overfit_flow(VLA& flow) {
   VLA* model = &flow;
   const Batch batch = tiny_batch(8, 11);
-  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(2e-3));
-  double first = 0, last = 0;
-  for (int step = 0; step < 600; ++step) {
-    opt.zero_grad();
-    const ForwardOutput out = model->forward(batch);
-    out.loss.backward();
-    opt.step();
-    if (step < 20) first += out.loss.item<double>() / 20;
-    if (step >= 580) last += out.loss.item<double>() / 20;
-  }
+  const auto [first, last, metrics] = testing_fixtures::overfit(*model, batch, 600, 2e-3, 20);
   EXPECT_LT(last, first / 10) << "first " << first << " last " << last;
   // Sampling then lands near the memorized chunks.
   PredictOptions o;

@@ -5,6 +5,9 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "fluxvla/models/vla.h"
 
@@ -46,6 +49,28 @@ inline Batch tiny_batch(int64_t b, uint64_t seed, const TinyBatchOptions& o = {}
                                 : torch::randn({b, 5, 4});
   batch.tensors["action_is_pad"] = torch::zeros({b, 5}, torch::kBool);
   return batch;
+}
+
+// Adam on one batch for `steps` steps. first / last: the mean loss over the first / last `window`
+// steps (flow losses are noisy: window 20; deterministic losses: window 1); metrics: the last step's.
+struct OverfitResult {
+  double first = 0;
+  double last = 0;
+  std::vector<std::pair<std::string, double>> metrics;
+};
+inline OverfitResult overfit(VLA& model, const Batch& batch, int steps, double lr, int window) {
+  torch::optim::Adam opt(model.parameters(), torch::optim::AdamOptions(lr));
+  OverfitResult r;
+  for (int step = 0; step < steps; ++step) {
+    opt.zero_grad();
+    const ForwardOutput out = model.forward(batch);
+    out.loss.backward();
+    opt.step();
+    if (step < window) r.first += out.loss.item<double>() / window;
+    if (step >= steps - window) r.last += out.loss.item<double>() / window;
+    r.metrics = out.metrics;
+  }
+  return r;
 }
 
 }  // namespace fluxvla::models::testing_fixtures
