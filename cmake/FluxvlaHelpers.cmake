@@ -8,6 +8,9 @@ endif()
 if(FLUXVLA_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # GCC's flow analysis under ASan instrumentation reports -Wmaybe-uninitialized inside libtorch's
+  # inlined headers (c10::intrusive_ptr copies in optional<Generator>); the normal build has none.
+  list(APPEND FLUXVLA_WARNINGS -Wno-maybe-uninitialized)
 endif()
 
 # fluxvla_project_target(target): warning flags and include root for project code only
