@@ -178,7 +178,7 @@ TEST_F(WeightsTest, DtypeConversionIsReported) {
   auto target = tiny_model();
   const auto report = load_weights(*target, path);
   EXPECT_EQ(report.converted.size(), bf16.size());
-  const auto& w = module_state_dict(*target)[0].second;
+  const torch::Tensor w = module_state_dict(*target)[0].second;  // a copy: the dict is a temporary
   EXPECT_EQ(w.scalar_type(), torch::kFloat32);
   EXPECT_TRUE(w.equal(bf16[0].second.to(torch::kFloat32)));
   LoadOptions no_conversion;
