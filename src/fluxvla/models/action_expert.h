@@ -107,7 +107,4 @@ class MixtureTransformerImpl : public torch::nn::Module {
 };
 TORCH_MODULE(MixtureTransformer);
 
-// Rotary positions of a padded sequence: cumsum(valid) - 1, clamped at 0. valid [B, L] -> [B, L] int64.
-torch::Tensor positions_from_valid(const torch::Tensor& valid);
-
 }  // namespace fluxvla::models

@@ -47,6 +47,10 @@ torch::Tensor make_attention_mask(const torch::Tensor& padding, int64_t batch, i
 torch::Tensor make_block_attention_mask(const torch::Tensor& padding, const torch::Tensor& block_starts,
                                         int64_t query_length);
 
+// Rotary positions of a padded sequence: cumsum(valid) - 1, clamped at 0, so padding does not
+// advance the position (HF's convention for left or right padding). valid [B, L] -> [B, L] int64.
+torch::Tensor positions_from_valid(const torch::Tensor& valid);
+
 // Additive bias [B, 1, Lq, S] for attention scores: 0 where mask is true, the lowest finite value of
 // `dtype` where false (HF's eager convention; a fully masked row becomes uniform, not NaN).
 torch::Tensor attention_bias_from_mask(const torch::Tensor& mask, torch::Dtype dtype);

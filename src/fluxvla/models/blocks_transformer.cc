@@ -152,6 +152,10 @@ AdaptiveNormOutput AdaptiveNormImpl::forward(const torch::Tensor& x, const torch
 // ---------------------------------------------------------------------------------------------
 // Masks
 
+torch::Tensor positions_from_valid(const torch::Tensor& valid) {
+  return (valid.to(torch::kLong).cumsum(1) - 1).clamp_min(0);
+}
+
 torch::Tensor make_block_attention_mask(const torch::Tensor& padding, const torch::Tensor& block_starts,
                                         int64_t query_length) {
   FLUXVLA_THROW_UNLESS(block_starts.dim() == 1 || block_starts.dim() == 2, InvalidArgument,
@@ -450,6 +454,15 @@ DecoderFamily decoder_family_from_name(std::string_view name) {
   if (name == "gemma") return DecoderFamily::kGemma;
   if (name == "qwen2") return DecoderFamily::kQwen2;
   throw InvalidArgument(fmt::format("unknown decoder family '{}' (valid: gemma, llama, qwen2)", name));
+}
+
+DecoderFamily decoder_family_option(std::string_view name) {
+  try {
+    return decoder_family_from_name(name);
+  } catch (const InvalidArgument&) {
+    throw ConfigError(
+        fmt::format("decoder_family = '{}': unknown decoder family (valid: gemma, llama, qwen2)", name));
+  }
 }
 
 DecoderLayerOptions& DecoderLayerOptions::apply_family(DecoderFamily family) {

@@ -28,6 +28,9 @@ namespace fluxvla::models {
 enum class DecoderFamily { kLlama, kGemma, kQwen2 };
 // "llama" | "gemma" | "qwen2"; throws InvalidArgument otherwise.
 DecoderFamily decoder_family_from_name(std::string_view name);
+// The same for a config option named `decoder_family`: throws ConfigError
+// "decoder_family = '<name>': unknown decoder family (valid: gemma, llama, qwen2)".
+DecoderFamily decoder_family_option(std::string_view name);
 
 struct DecoderLayerOptions {
   int64_t hidden_size = 0;

@@ -286,11 +286,7 @@ struct TransformerTextEncoderOptions {
             "bidirectional (an encoder) or causal (a language model's prompt pass).");
   }
   void validate() const {
-    try {
-      decoder_family_from_name(decoder_family);
-    } catch (const InvalidArgument& e) {
-      throw ConfigError(fmt::format("decoder_family: {}", e.what()));
-    }
+    decoder_family_option(decoder_family);
     check_positive("depth", depth);
     check_positive("heads", heads);
     if (width < 0 || kv_heads < 0 || head_dim < 0 || intermediate_size < 0)
@@ -316,7 +312,7 @@ class TransformerTextEncoder final : public TextEncoder {
     dm.layer.num_heads = o_.heads;
     dm.layer.num_kv_heads = o_.kv_heads;
     dm.layer.head_dim = o_.head_dim;
-    dm.apply_family(decoder_family_from_name(o_.decoder_family));
+    dm.apply_family(decoder_family_option(o_.decoder_family));
     decoder_ = register_module("decoder", DecoderModel(dm));
   }
   torch::Tensor forward(const torch::Tensor& ids, const torch::Tensor& mask) override {
@@ -326,8 +322,7 @@ class TransformerTextEncoder final : public TextEncoder {
     mo.pattern =
         o_.attention == TextAttention::kCausal ? AttentionPattern::kCausal : AttentionPattern::kBidirectional;
     const torch::Tensor m = make_attention_mask(valid, b, l, l, mo);
-    const torch::Tensor positions = (valid.to(torch::kLong).cumsum(1) - 1).clamp_min(0);
-    return decoder_->forward(decoder_->embed(ids), m, positions);
+    return decoder_->forward(decoder_->embed(ids), m, positions_from_valid(valid));
   }
   int64_t width() const override { return width_; }
 

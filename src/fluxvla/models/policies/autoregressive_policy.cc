@@ -122,11 +122,7 @@ struct AutoregressivePolicyOptions {
     if (depth < 1) throw ConfigError(fmt::format("depth = {}: must be >= 1", depth));
     if (intermediate_size < 1)
       throw ConfigError(fmt::format("intermediate_size = {}: must be >= 1", intermediate_size));
-    try {
-      decoder_family_from_name(family);
-    } catch (const InvalidArgument&) {
-      throw ConfigError(fmt::format("decoder_family = '{}': must be llama, gemma or qwen2", family));
-    }
+    decoder_family_option(family);
     if (!(rope_theta > 0)) throw ConfigError(fmt::format("rope_theta = {}: must be > 0", rope_theta));
   }
 };
@@ -198,7 +194,7 @@ class AutoregressivePolicy final : public VLA {
     d.layer.rope_theta = o_.rope_theta;
     d.vocab_size = tokenizer_.vocab_size();
     d.num_layers = o_.depth;
-    d.apply_family(decoder_family_from_name(o_.family));
+    d.apply_family(decoder_family_option(o_.family));
     decoder_ = register_module("decoder", DecoderModel(d));
     lm_head_ = register_module("lm_head", Linear(torch::nn::LinearOptions(w, d.vocab_size).bias(false)));
     fill_token_ = tokenizer_.token(0.0);
@@ -355,7 +351,7 @@ class AutoregressivePolicy final : public VLA {
   // cumsum(valid) - 1). With a cache, x is the first chunk (the cache must be empty).
   torch::Tensor run(const torch::Tensor& x, const torch::Tensor& valid, KVCache* cache = nullptr) {
     const int64_t s = x.size(1);
-    const torch::Tensor positions = (valid.to(torch::kLong).cumsum(1) - 1).clamp_min(0);
+    const torch::Tensor positions = positions_from_valid(valid);
     const torch::Tensor mask = make_attention_mask(valid, x.size(0), s, s, {AttentionPattern::kCausal});
     return decoder_->forward(x, mask, positions, cache);
   }

@@ -20,10 +20,6 @@ namespace fluxvla::models {
 
 // ---- MixtureTransformer (action_expert.h) ------------------------------------------------------
 
-torch::Tensor positions_from_valid(const torch::Tensor& valid) {
-  return (valid.to(torch::kLong).cumsum(1) - 1).clamp_min(0);
-}
-
 ExpertLayerImpl::ExpertLayerImpl(const DecoderLayerOptions& vlm, const ActionExpertOptions& expert) {
   AttentionOptions attention;
   attention.hidden_size = expert.hidden_size;
@@ -273,11 +269,7 @@ struct Pi0PolicyOptions {
     v.field("lora", &lora, "LoRA adapters on linear layers (merged into the weights on artifact export).");
   }
   void validate() const {
-    try {
-      decoder_family_from_name(decoder_family);
-    } catch (const InvalidArgument& e) {
-      throw ConfigError(fmt::format("decoder_family: {}", e.what()));
-    }
+    decoder_family_option(decoder_family);
     for (const auto& [name, value] : {std::pair{"width", width},
                                       {"depth", depth},
                                       {"heads", heads},
@@ -322,7 +314,7 @@ class Pi0Policy final : public VLA {
     dm.layer.num_heads = o_.heads;
     dm.layer.num_kv_heads = o_.kv_heads;
     dm.layer.head_dim = o_.head_dim;
-    dm.apply_family(decoder_family_from_name(o_.decoder_family));
+    dm.apply_family(decoder_family_option(o_.decoder_family));
     ActionExpertOptions eo{we, o_.expert_intermediate_size, pi05 ? we : 0};
     transformer_ = register_module("transformer", MixtureTransformer(dm, eo));
     if (!has_prompt) transformer_->vlm->embed_tokens->weight.set_requires_grad(false);  // never used
