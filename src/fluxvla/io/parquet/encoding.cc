@@ -237,6 +237,12 @@ size_t decode_plain_bool(const uint8_t* in, size_t size, size_t n, std::vector<u
 
 size_t decode_plain_byte_array(const uint8_t* in, size_t size, size_t n, ByteArrays* out,
                                const std::string& context) {
+  // Every value carries a 4-byte length: a count the page cannot hold is an error before anything is
+  // allocated (a hostile num_values would otherwise reserve gigabytes; found by the fuzzer).
+  if (n > size / 4) {
+    fail_at(context,
+            fmt::format("PLAIN byte arrays: {} values need at least {} bytes, page has {}", n, 4 * n, size));
+  }
   size_t pos = 0;
   out->offsets.reserve(out->offsets.size() + n);
   for (size_t i = 0; i < n; ++i) {
