@@ -12,9 +12,26 @@ pattern, the same query list goes to:
                   decode and convert every frame to RGB until the last timestamp, pick nearest
   pyav_reuse      a tuned PyAV loop: containers kept open, seek per query, convert only the
                   frames returned
+Caching (the JSON's "setup" per variant): ours_cached and pyav_reuse both start every timed run
+with nothing open, open each file on its first query inside the run (timed) and keep it open;
+neither times the final close. ours_reopen and pyav_lerobot open and close per query, timed.
+The one remaining difference is algorithmic, not caching: an open VideoDecoder decodes forward
+without seeking when the target lies ahead within the packets read; pyav_reuse seeks every query.
 Decoder threads: 1 everywhere (the 2-core machine; a loader runs one worker per core), and
 pyav_lerobot also with PyAV's default threading (thread_count 0 = one per core).
-Every variant must return the same pixels: the sums of all decoded bytes are compared.
+Runs: --repeats runs per variant, alternated (ABBA: even repeats in the order above, odd repeats
+reversed); a run's time is the sum of its decode calls; the median run is reported with min-max.
+
+Agreement (the run exits 1, after writing its JSON, when a check fails): ours_cached's first run
+dumps every decoded frame; every ours run (cached and reopen) must be bit-identical to it (same
+library: per-query digests equal), and every PyAV run's pixels, query by query, within 1 level of
+it. Why 1: AV1 and H.264 decoding are bit-exact by specification, so the YUV planes agree; both
+sides then convert with swscale's bilinear yuv420p -> rgb24 (ours: Debian's FFmpeg 5.1, PyAV: its
+bundled FFmpeg), whose fixed-point rounding may differ by one level between builds / SIMD paths.
+A wrong frame, a wrong colour matrix or range, or a shifted chroma plane differs by far more
+(tens of levels). Measured: 0 (identical) in every run so far. `--plant-disagreement` flips a bit
+of one PyAV pixel and one ours_reopen digest before the comparisons, to show that both checks
+then fail the run.
 
 Patterns (LeRobot sampling): random_frame (shuffled loader, delta_timestamps [0]), window_2
 (delta_timestamps [-1/fps, 0], clamped at the episode start), sequential (one episode in
@@ -29,6 +46,7 @@ import json
 import os
 import pathlib
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -163,17 +181,82 @@ class PyAVReuse:
         self.open = {}
 
 
-def time_python(fn, queries, files, repeats):
-    best, checksum, frames = float("inf"), 0, 0
-    for _ in range(repeats):
-        checksum, frames = 0, 0
+PIXEL_TOLERANCE = 1  # levels; see the module docstring (YUV -> RGB rounding of two swscale builds)
+
+
+class Reference:
+    """The dumped pixels of ours_cached's first run, per query, to compare every PyAV run against."""
+
+    def __init__(self, dump_path, queries, size):
+        self.pixels = np.fromfile(dump_path, dtype=np.uint8)
+        self.offsets, off = [], 0
+        for _, ts in queries:
+            self.offsets.append((off, off + len(ts) * size * size * 3))
+            off += len(ts) * size * size * 3
+        self.complete = off == self.pixels.size
+
+    def compare(self, q, arr, stats):
+        begin, end = self.offsets[q]
+        ref = self.pixels[begin:end]
+        if arr.dtype != np.uint8 or arr.size != ref.size:
+            stats["shape_mismatches"] += 1
+            return
+        diff = int(np.abs(arr.reshape(-1).astype(np.int16) - ref.astype(np.int16)).max()) if ref.size else 0
+        stats["max_abs_diff"] = max(stats["max_abs_diff"], diff)
+        stats["queries_not_identical"] += diff != 0
+        stats["queries_over_tolerance"] += diff > PIXEL_TOLERANCE
+
+
+def time_python(make_fn, queries, files, reference, planted):
+    """One timed run: the decode calls summed (the comparison with ours' pixels is not timed)."""
+    fn, close = make_fn()
+    stats = {"max_abs_diff": 0, "queries_not_identical": 0, "queries_over_tolerance": 0, "shape_mismatches": 0}
+    seconds, frames = 0.0, 0
+    cpu0 = time.process_time()
+    wall0 = time.perf_counter()
+    for q, (i, ts) in enumerate(queries):
         start = time.perf_counter()
-        for i, ts in queries:
-            arr = fn(files[i], ts)
-            checksum += int(arr.sum(dtype=np.uint64))
-            frames += arr.shape[0]
-        best = min(best, time.perf_counter() - start)
-    return {"seconds": best, "fps": frames / best, "checksum": checksum, "frames": frames}
+        arr = fn(files[i], ts)
+        seconds += time.perf_counter() - start
+        if planted and q == 0:
+            arr = arr.copy()
+            arr.reshape(-1)[0] ^= 0x40  # a planted disagreement (--plant-disagreement)
+        reference.compare(q, arr, stats)
+        frames += arr.shape[0]
+    cpu_over_wall = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    close()
+    return {"seconds": seconds, "frames": frames, "cpu_over_wall_incl_compare": cpu_over_wall, "agreement": stats}
+
+
+def run_ours(bench, qfile, mode, dump=None):
+    cmd = [str(bench), str(qfile), mode, "1", "1"] + ([str(dump)] if dump else [])
+    r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
+    r["seconds"] = r["seconds_runs"][0]
+    return r
+
+
+def summarize(runs):
+    secs = [r["seconds"] for r in runs]
+    med = statistics.median(secs)
+    frames = runs[0]["frames"]
+    return {"median_seconds": med, "min_seconds": min(secs), "max_seconds": max(secs), "frames": frames,
+            "fps": frames / med, "fps_min": frames / max(secs), "fps_max": frames / min(secs), "runs": runs}
+
+
+SETUP = {
+    "ours_cached": "VideoDecoderCache created empty at the start of each timed run: each file opened on its first "
+                   "query (timed), then kept open; a decoder decodes forward without a seek when the target is "
+                   "ahead within the packets read (sequential / window access); closing not timed",
+    "ours_reopen": "a new VideoDecoder per query: open, seek, decode, close, all timed",
+    "pyav_lerobot": "LeRobot's pyav path: av.open per query, seek, decode + RGB-convert every frame up to the last "
+                    "timestamp, close, all timed",
+    "pyav_lerobot_default_threads": "as pyav_lerobot, PyAV's default codec threading",
+    "pyav_reuse": "containers created empty at the start of each timed run: each file opened on its first query "
+                  "(timed), then kept open; seeks on every query; converts only the returned frames; closing not "
+                  "timed (the same caching as ours_cached)",
+}
+THREADS = {"ours_cached": 1, "ours_reopen": 1, "pyav_lerobot": 1, "pyav_lerobot_default_threads": "PyAV default (0)",
+           "pyav_reuse": 1}
 
 
 def main():
@@ -188,6 +271,9 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--codecs", default="av1,h264")
     parser.add_argument("--patterns", default="random_frame,window_2,sequential,v3_random")
+    parser.add_argument("--plant-disagreement", action="store_true",
+                        help="flip a bit of one PyAV pixel and of one ours_reopen digest before the comparisons "
+                             "(tests both checks)")
     args = parser.parse_args()
     build = pathlib.Path(args.build_dir)
     tool = build / "tests" / "io" / "media_tool"
@@ -197,6 +283,7 @@ def main():
             sys.exit(f"video_bench: {p} is not built")
 
     results = []
+    all_ok = True
     with tempfile.TemporaryDirectory(prefix="fluxvla-video-bench-") as tmp:
         work = pathlib.Path(tmp)
         for codec in args.codecs.split(","):
@@ -207,45 +294,98 @@ def main():
                 files = [concat] if pattern == "v3_random" else episodes
                 qfile = work / f"{codec}_{pattern}.txt"
                 write_query_file(qfile, files, queries)
+                dump = work / f"{codec}_{pattern}.raw"
+                # ours_cached's first run dumps its pixels: the reference every PyAV run is compared with.
+                first = run_ours(bench, qfile, "cached", dump)
+                reference = Reference(dump, queries, args.size)
+                sides = {
+                    "ours_cached": lambda: run_ours(bench, qfile, "cached"),
+                    "ours_reopen": lambda: run_ours(bench, qfile, "reopen"),
+                    "pyav_lerobot": lambda: time_python(lambda: (lambda p, ts: pyav_lerobot(p, ts, 1), lambda: None),
+                                                        queries, files, reference, args.plant_disagreement),
+                    "pyav_lerobot_default_threads": lambda: time_python(
+                        lambda: (lambda p, ts: pyav_lerobot(p, ts, None), lambda: None), queries, files, reference,
+                        False),
+                    "pyav_reuse": lambda: time_python(lambda: (lambda r: (r.decode, r.close))(PyAVReuse(1)), queries,
+                                                      files, reference, False),
+                }
+                order = list(sides)
+                runs = {k: [] for k in order}
+                runs["ours_cached"].append(first)
+                for r in range(args.repeats):
+                    for k in (order if r % 2 == 0 else order[::-1]):
+                        if r == 0 and k == "ours_cached":
+                            continue  # the dumping run above is repeat 0's ours_cached
+                        runs[k].append(sides[k]())
                 row = {"codec": codec, "pattern": pattern, "queries": len(queries)}
-                for mode in ("cached", "reopen"):
-                    out = subprocess.run([str(bench), str(qfile), mode, "1", str(args.repeats)], check=True,
-                                         capture_output=True, text=True)
-                    row[f"ours_{mode}"] = json.loads(out.stdout)
-                row["pyav_lerobot"] = time_python(lambda p, ts: pyav_lerobot(p, ts, 1), queries, files, args.repeats)
-                row["pyav_lerobot_default_threads"] = time_python(lambda p, ts: pyav_lerobot(p, ts, None), queries,
-                                                                  files, args.repeats)
-                reuse = PyAVReuse(1)
-                row["pyav_reuse"] = time_python(reuse.decode, queries, files, args.repeats)
-                reuse.close()
-                ref = row["pyav_lerobot"]["checksum"]
-                row["same_pixels"] = all(row[k]["checksum"] == ref for k in
-                                         ("ours_cached", "ours_reopen", "pyav_lerobot_default_threads", "pyav_reuse"))
+                for k in order:
+                    row[k] = summarize(runs[k])
+                    row[k]["threads"] = THREADS[k]
+                    row[k]["setup"] = SETUP[k]
+                # Agreement: every ours run bit-identical to the dumped run (same library); every PyAV run
+                # within PIXEL_TOLERANCE of it, query by query.
+                ours_digests = first["digests"]
+                if args.plant_disagreement:  # one ours_reopen run's first query "decodes" differently
+                    runs["ours_reopen"][0]["digests"] = [ours_digests[0] ^ 1, *runs["ours_reopen"][0]["digests"][1:]]
+                ours_runs_differing = sum(x["digests"] != ours_digests for k in ("ours_cached", "ours_reopen")
+                                          for x in runs[k])
+                ours_ok = reference.complete and ours_runs_differing == 0
+                pyav = {k: {f: max(x["agreement"][f] for x in runs[k]) for f in runs[k][0]["agreement"]}
+                        for k in order if k.startswith("pyav")}
+                pyav_ok = all(v["queries_over_tolerance"] == 0 and v["shape_mismatches"] == 0 for v in pyav.values())
+                row["agreement"] = {"ours_runs_bit_identical": ours_ok, "ours_runs_differing": ours_runs_differing,
+                                    "pyav_vs_ours_worst_over_runs": pyav,
+                                    "tolerance_levels": PIXEL_TOLERANCE, "ok": bool(ours_ok and pyav_ok)}
+                all_ok &= row["agreement"]["ok"]
                 ours = row["ours_cached"]["fps"]
-                row["ratio_ours_cached_vs_pyav_lerobot"] = ours / row["pyav_lerobot"]["fps"]
-                row["ratio_ours_cached_vs_pyav_lerobot_default_threads"] = ours / row["pyav_lerobot_default_threads"]["fps"]
-                row["ratio_ours_cached_vs_pyav_reuse"] = ours / row["pyav_reuse"]["fps"]
-                row["ratio_ours_reopen_vs_pyav_lerobot"] = row["ours_reopen"]["fps"] / row["pyav_lerobot"]["fps"]
+
+                def ratio(a, b, what):
+                    paired = [y["seconds"] / x["seconds"] for x, y in zip(runs[a], runs[b])]
+                    return {"what": what, "ratio_of_medians": row[a]["fps"] / row[b]["fps"],
+                            "per_repeat_min": min(paired), "per_repeat_max": max(paired)}
+
+                # Like for like (same caching, 1 thread each): reopen vs pyav_lerobot, cached vs pyav_reuse.
+                row["ratio_ours_reopen_vs_pyav_lerobot"] = ratio(
+                    "ours_reopen", "pyav_lerobot", "same caching (open per query), 1 thread each")
+                row["ratio_ours_cached_vs_pyav_reuse"] = ratio(
+                    "ours_cached", "pyav_reuse", "same caching (kept open), 1 thread each")
+                row["ratio_ours_cached_vs_pyav_lerobot"] = ratio(
+                    "ours_cached", "pyav_lerobot", "our default (kept open) vs LeRobot's path (open per query)")
+                row["ratio_ours_cached_vs_pyav_lerobot_default_threads"] = ratio(
+                    "ours_cached", "pyav_lerobot_default_threads",
+                    "our default (kept open, 1 thread) vs LeRobot as it runs (open per query, PyAV default threads)")
+                for k in order:  # keep the JSON readable: the digests live in the agreement check only
+                    for x in row[k]["runs"]:
+                        x.pop("digests", None)
                 results.append(row)
                 print(f"{codec:5s} {pattern:13s} ours {ours:8.0f} fps (reopen {row['ours_reopen']['fps']:7.0f}) | "
                       f"pyav lerobot {row['pyav_lerobot']['fps']:7.0f} (default threads "
                       f"{row['pyav_lerobot_default_threads']['fps']:7.0f}) reuse {row['pyav_reuse']['fps']:7.0f} | "
-                      f"x{row['ratio_ours_cached_vs_pyav_lerobot']:.2f} vs lerobot, "
-                      f"x{row['ratio_ours_cached_vs_pyav_reuse']:.2f} vs reuse, same pixels {row['same_pixels']}",
-                      flush=True)
+                      f"same caching: reopen x{row['ratio_ours_reopen_vs_pyav_lerobot']['ratio_of_medians']:.2f} "
+                      f"cached x{row['ratio_ours_cached_vs_pyav_reuse']['ratio_of_medians']:.2f}; "
+                      f"cached vs lerobot x{row['ratio_ours_cached_vs_pyav_lerobot']['ratio_of_medians']:.2f}, "
+                      f"agree {row['agreement']['ok']} (max diff "
+                      f"{max(v['max_abs_diff'] for v in pyav.values())})", flush=True)
     report = {
         "benchmark": "video random-access decode, ours vs PyAV",
+        "command": " ".join(sys.argv),
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-                    "python": platform.python_version()},
+                    "python": platform.python_version(), "load_average": os.getloadavg()},
         "pyav": {"version": av.__version__, "libavcodec": ".".join(map(str, av.library_versions["libavcodec"]))},
         "dataset": {"episodes": args.episodes, "frames_per_episode": args.frames, "size": args.size, "fps": FPS,
                     "encoding": "ours, LeRobot defaults: av1=libsvtav1 yuv420p g=2 crf=30; h264=libx264 g=2 crf=30"},
-        "threads": "1 (ours and pyav_*), except pyav_lerobot_default_threads",
-        "timing": f"best of {args.repeats}, wall clock inside each process (process start-up excluded)",
+        "threads": THREADS,
+        "setup": SETUP,
+        "timing": f"{args.repeats} runs per variant, alternated (ABBA over repeats); per run the decode calls are "
+                  "summed (process start-up and the pixel comparison excluded); median run reported, min-max kept",
+        "agreement_ok": all_ok,
         "results": results,
     }
     pathlib.Path(args.out).write_text(json.dumps(report, indent=2) + "\n")
     print(f"wrote {args.out}")
+    if not all_ok:
+        print("video_bench: the decoders disagree (see results[*].agreement)", file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":
