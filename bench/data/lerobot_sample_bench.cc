@@ -4,15 +4,29 @@
 //   lerobot_sample_bench write ROOT {v2.1|v3.0} EPISODES LENGTH SIZE
 //     records a synthetic dataset: observation.state / action float32[14], two AV1 cameras
 //     SIZE x SIZE (LeRobot's encoder defaults).
-//   lerobot_sample_bench read ROOT QUERIES HORIZON
+//   lerobot_sample_bench read ROOT QUERIES HORIZON {cached|reopen} [DUMP.raw]
 //     QUERIES: a file with one global frame index per line. Per sample: state at t, the action
-//     window t .. t+HORIZON-1 (clamped to the episode), both cameras at t. Prints JSON with the
-//     wall time and a checksum of everything read.
+//     window t .. t+HORIZON-1 (clamped to the episode), both cameras at t.
+//     cached: LeRobotDataset's defaults (max_open_videos 64 > the files of the bench dataset: a
+//             camera file is opened on its first sample, inside the timed run, then kept open).
+//     reopen: max_open_videos 1: the two cameras evict each other, so every camera decode opens a
+//             decoder (and closes the other one), inside the timed calls — LeRobot's
+//             open-per-query behaviour.
+//     Both: the dataset is opened (metadata) before timing; episode tables load lazily on first
+//     use, inside the timed run, and stay cached (max_cached_episodes 64 > the bench's episodes).
+//     Timed: only the two LeRobotDataset::frames calls per sample, summed. Outside the timed
+//     region: a digest per returned array and, with DUMP.raw, its bytes (state, action, top,
+//     wrist per sample, in query order; written after the run).
+//     Prints JSON {"seconds", "samples", "digests": [[state, action, top, wrist] per sample]};
+//     digest = sum over the array's bytes b_i of (i + 1) * b_i, mod 2^64 (reproducible in numpy).
+#include <algorithm>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/timing.h"
@@ -67,17 +81,31 @@ int write(const std::string& root, const std::string& version, int episodes, int
   return 0;
 }
 
-int read(const std::string& root, const std::string& queries_file, int horizon) {
+uint64_t digest(const Array& a) {
+  const auto* bytes = static_cast<const uint8_t*>(a.raw());
+  uint64_t sum = 0;
+  for (size_t i = 0; i < a.nbytes(); ++i) sum += static_cast<uint64_t>(i + 1) * bytes[i];
+  return sum;
+}
+
+int read(const std::string& root, const std::string& queries_file, int horizon, const std::string& mode,
+         const std::string& dump_path) {
+  if (mode != "cached" && mode != "reopen") throw InvalidArgument("read: MODE must be cached or reopen");
   std::ifstream in(queries_file);
   std::vector<int64_t> queries;
   for (int64_t q; in >> q;) queries.push_back(q);
-  auto ds = LeRobotDataset::open(root);
+  LeRobotDatasetOptions options;
+  if (mode == "reopen") options.max_open_videos = 1;
+  auto ds = LeRobotDataset::open(root, options);
   const std::vector<std::string> obs = {"observation.state", "observation.images.top",
                                         "observation.images.wrist"};
   const std::vector<std::string> act = {"action"};
-  double checksum = 0;
-  Stopwatch watch;
+  const char* keys[4] = {"observation.state", "action", "observation.images.top", "observation.images.wrist"};
+  nlohmann::json digests = nlohmann::json::array();
+  std::vector<uint8_t> dump;
+  double seconds = 0;
   for (const int64_t q : queries) {
+    Stopwatch watch;
     int64_t frame = 0;
     const Episode& e = ds->index().episode_of_frame(q, &frame);
     const int64_t t[1] = {frame};
@@ -85,11 +113,29 @@ int read(const std::string& root, const std::string& queries_file, int horizon) 
     std::vector<int64_t> window(horizon);
     for (int h = 0; h < horizon; ++h) window[h] = std::min<int64_t>(frame + h, e.length - 1);
     const Sample a = ds->frames(e.episode_index, window, act);
-    checksum += o.array("observation.images.top").span<uint8_t>()[1000] +
-                o.array("observation.images.wrist").span<uint8_t>()[7] + a.array("action").span<float>()[3] +
-                o.array("observation.state").span<float>()[0];
+    seconds += watch.elapsed_s();
+    nlohmann::json d = nlohmann::json::array();
+    for (const char* k : keys) {
+      const Array& x = std::string(k) == "action" ? a.array(k) : o.array(k);
+      d.push_back(digest(x));
+      if (!dump_path.empty()) {
+        const auto* bytes = static_cast<const uint8_t*>(x.raw());
+        dump.insert(dump.end(), bytes, bytes + x.nbytes());
+      }
+    }
+    digests.push_back(std::move(d));
   }
-  nlohmann::json out = {{"seconds", watch.elapsed_s()}, {"samples", queries.size()}, {"checksum", checksum}};
+  if (!dump_path.empty()) {
+    std::ofstream f(dump_path, std::ios::binary);
+    f.write(reinterpret_cast<const char*>(dump.data()), static_cast<std::streamsize>(dump.size()));
+    if (!f) throw IoError("cannot write '" + dump_path + "'");
+  }
+  nlohmann::json out = {{"seconds", seconds},
+                        {"samples", queries.size()},
+                        {"mode", mode},
+                        {"max_open_videos", options.max_open_videos},
+                        {"decoder_threads", io::VideoDecoderOptions{}.num_threads},
+                        {"digests", std::move(digests)}};
   std::printf("%s\n", out.dump().c_str());
   return 0;
 }
@@ -101,10 +147,11 @@ int main(int argc, char** argv) {
     const std::string mode = argc > 1 ? argv[1] : "";
     if (mode == "write" && argc == 7)
       return write(argv[2], argv[3], std::atoi(argv[4]), std::atoi(argv[5]), std::atoi(argv[6]));
-    if (mode == "read" && argc == 5) return read(argv[2], argv[3], std::atoi(argv[4]));
-    std::fprintf(
-        stderr,
-        "usage: lerobot_sample_bench write ROOT VERSION EPISODES LENGTH SIZE | read ROOT QUERIES HORIZON\n");
+    if (mode == "read" && (argc == 6 || argc == 7))
+      return read(argv[2], argv[3], std::atoi(argv[4]), argv[5], argc == 7 ? argv[6] : "");
+    std::fprintf(stderr,
+                 "usage: lerobot_sample_bench write ROOT VERSION EPISODES LENGTH SIZE\n"
+                 "       lerobot_sample_bench read ROOT QUERIES HORIZON {cached|reopen} [DUMP.raw]\n");
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "lerobot_sample_bench: %s\n", e.what());
