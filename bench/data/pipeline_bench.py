@@ -11,22 +11,50 @@ DictCollator batches of 8.
 Two variants: cameras recorded at 224x224 (ResizeImages is then a no-op, as in a pi0 dataset
 stored at model resolution) and at 256x256 (resized to 224: the resize is measured).
 
-Ours: `fluxvla data bench CONFIG --workers 0 1 2` (0 = on the calling thread; one warm-up batch,
-then --batches timed). Baseline, the same samples in the same order and batches (the epoch's
-shuffled indices, read from `fluxvla data preview --batch`), one Python thread: pyarrow tables
-loaded once (bench/data/lerobot_sample_bench.py's PythonBaseline), PyAV decoding as LeRobot does
-(bench/io/video_bench.py's pyav_lerobot: open, seek, decode forward, RGB), numpy normalization and
-padding, PIL resize (BILINEAR), numpy [-1, 1] CHW, the same prompt string, `tokenizers` encoding,
-np.stack collation. The baseline runs with one decoder thread and with PyAV's default threading
-(LeRobot's setting). A parity check compares one transformed sample of each.
+Sides (the JSON's "threads" and "setup" per side):
+  ours_workers_N          bench/data/pipeline_sample_bench CONFIG N (the loop of `fluxvla data
+                          bench`, one process per run): loader.num_workers N (0: batches prepared
+                          on the calling thread; N >= 1: N loader threads), 1 decoder thread per
+                          reader, decoders kept open (LeRobotDataset's default max_open_videos 64).
+                          One warm-up batch, then --samples / 8 timed batches (see the tool's
+                          header for what is timed with 0 and with >= 1 workers).
+  python_1_thread         numpy + PIL + PyAV + `tokenizers`, one Python thread: pyarrow tables
+                          (bench/data/lerobot_sample_bench.py's PythonBaseline), PyAV decoding as
+                          LeRobot does (open, seek, decode and RGB-convert forward, close, per
+                          camera per sample), numpy normalization and padding, PIL resize
+                          (BILINEAR), numpy [-1, 1] CHW, the same prompt string, `tokenizers`
+                          encoding, np.stack collation; 1 decoder thread.
+  python_default_threads  the same with PyAV's default codec threading (LeRobot sets none).
+  python_reuse_1_thread   the same with containers kept open (video_bench.py's PyAVReuse): the
+                          same decoder caching as ours.
+Every side gets the same samples in the same batches: the warm-up batch and the timed batches are
+the ones ours_workers_0's first run reports (the loader's shuffled epoch order, the same for any
+worker count). What still differs in the setups: Python loads its pyarrow tables in the
+constructor (it computes the statistics from them) and keeps them; ours computes the statistics
+with its own reader before timing, and each loader reader loads an episode table on first use
+(the warm-up batch or a timed one). The ratio of record is ours_workers_0 / python_1_thread (one
+thread each; LeRobot's decoding, which reopens per sample, against our default, which keeps
+decoders open); ours_workers_0 / python_reuse_1_thread is the same-caching ratio.
+Runs alternate (ABBA over --repeats: even repeats in the order above, odd repeats reversed);
+per side the median run with min-max; ratios of medians with the paired per-repeat min-max.
 
-usage: bench/data/pipeline_bench.py [--build-dir build] [--samples 200] [--out FILE]
+Agreement (the run exits 1, after writing its JSON, when a check fails): ours_workers_0's first
+run dumps every timed batch. Every ours run (any worker count) must return the same indices and
+bit-identical batches (per-batch, per-key digests; the loader promises this for any thread
+count). Every Python run's every timed batch is compared with the dump, key by key: the same keys,
+shapes, integer / bool / string values identical; float keys within FLOAT_TOLERANCE (see there:
+measured differences, with margin). `--plant-disagreement` perturbs one action value of the
+first Python run's first timed batch, and the action digest of batch 0 in the first run of the
+second worker count, before the comparisons (tests both checks).
+
+usage: bench/data/pipeline_bench.py [--build-dir build] [--samples 200] [--repeats 3] [--out FILE]
 """
 import argparse
 import json
 import os
 import pathlib
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -42,12 +70,24 @@ import tokenizers
 from tokenizers import Tokenizer, decoders, models, pre_tokenizers, trainers
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from lerobot_sample_bench import CAMERAS, PythonBaseline, pyav_frame  # noqa: E402  (shared dataset reader)
+from lerobot_sample_bench import CAMERAS, PythonBaseline  # noqa: E402  (shared dataset reader)
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 CONFIG = REPO / "configs" / "_base_" / "datasets" / "bench_pi0_pipeline.yaml"
 EPISODES, LENGTH, HORIZON, PAD_DIM, OUT_SIZE, MAX_LEN, BATCH, STATE_BINS = 4, 100, 50, 32, 224, 48, 8, 256
 EPS = 1e-6
+
+# Float keys: the largest |ours - Python| a run may show, per key. Measured (both variants, every
+# timed batch of 3+ runs, 2026-12-17): 0 for every float key — both sides compute the same float64
+# statistics, the same formulas rounded once to float32, the same bilinear fixed-point resize
+# (ours is exact to Pillow's, tests/interop/test_image_ops.py) and the same libdav1d pixels.
+# Margins: normalized state / action 2e-6 (tests/interop/test_data_pipeline.py's tolerance:
+# float32 rounding of |x| <= ~8 is <= 5e-7, so a few ulps of a different summation order pass,
+# a wrong statistic (>= 1e-3 here) does not); images one pixel level (2 / 255 after [-1, 1]
+# scaling, plus float32 rounding: the bound between two swscale builds' YUV -> RGB rounding that
+# bench/io/video_bench.py allows; a wrong frame or resize differs by tens of levels).
+FLOAT_TOLERANCE = {"observation.state": 2e-6, "action": 2e-6, "timestamp": 0.0,
+                   "observation.images.top": 2.0 / 255.0 + 1e-6, "observation.images.wrist": 2.0 / 255.0 + 1e-6}
 
 
 def train_tokenizer(path):
@@ -67,8 +107,8 @@ def train_tokenizer(path):
 class PythonPipeline(PythonBaseline):
     """The same transforms in numpy + PIL + tokenizers, on PythonBaseline's rows and PyAV frames."""
 
-    def __init__(self, root, threads, tokenizer_path):
-        super().__init__(root, threads)
+    def __init__(self, root, threads, tokenizer_path, reuse=False):
+        super().__init__(root, threads, reuse)
         self.tokenizer = Tokenizer.from_file(str(tokenizer_path))
         tasks = pq.read_table(self.root / "meta/tasks.parquet").to_pydict()
         key = "task" if "task" in tasks else next(k for k in tasks if k != "task_index")
@@ -104,9 +144,10 @@ class PythonPipeline(PythonBaseline):
              "task": self.task_of[int(cols["task_index"][row])],
              "episode_index": np.int64(cols["episode_index"][row]), "frame_index": np.int64(cols["frame_index"][row]),
              "index": np.int64(q), "timestamp": np.float32(t)}
+        s["source"] = "default"  # the normalization group (stats_group; one here)
         s["observation.state_is_pad"] = np.zeros(1, bool)
         for c in CAMERAS:
-            s[c] = pyav_frame(self.root / videos[c][0], videos[c][1] + t, self.threads)[None]  # [1, H, W, 3]
+            s[c] = self.frame(self.root / videos[c][0], videos[c][1] + t)[None]  # [1, H, W, 3]
             s[f"{c}_is_pad"] = np.zeros(1, bool)
         return s
 
@@ -143,15 +184,11 @@ class PythonPipeline(PythonBaseline):
 
     def batch(self, indices):
         samples = [self.transform(self.sample(int(q))) for q in indices]
-        out = {k: [x[k] for x in samples] for k in ("task", "prompt")}
+        out = {k: [x[k] for x in samples] for k in ("task", "prompt", "source")}
         for k in samples[0]:
             if k not in out:
                 out[k] = np.stack([x[k] for x in samples])
         return out
-
-
-def fluxvla(binary, *args):
-    return subprocess.run([str(binary), *map(str, args)], check=True, capture_output=True, text=True).stdout
 
 
 def machine_info():
@@ -164,22 +201,89 @@ def machine_info():
     except OSError:
         pass
     return {"machine": platform.machine(), "cpu": model, "logical_cpus": os.cpu_count(),
-            "python": platform.python_version(), "numpy": np.__version__, "pillow": PIL.__version__,
-            "pyav": av.__version__, "pyarrow": pyarrow.__version__, "tokenizers": tokenizers.__version__}
+            "load_average": os.getloadavg(), "python": platform.python_version(), "numpy": np.__version__,
+            "pillow": PIL.__version__, "pyav": av.__version__, "pyarrow": pyarrow.__version__,
+            "tokenizers": tokenizers.__version__}
 
 
-def parity(binary, sets, baseline, index):
-    doc = json.loads(fluxvla(binary, "data", "preview", CONFIG, *sets, "--index", index, "--json", "--max-elements", 10 ** 7))
-    ours = doc["samples"][0]["transformed"]
-    theirs = baseline.transform(baseline.sample(index))
-    report = {}
-    for key in ["observation.state", "action", *CAMERAS]:
-        a = np.asarray(ours[key]["data"], np.float64).reshape(ours[key]["shape"])
-        report[f"{key}_max_abs_diff"] = float(np.abs(a - theirs[key]).max())
-    report["prompt_equal"] = ours["prompt"] == theirs["prompt"] if "prompt" in ours else None
-    tokens = np.asarray(ours["lang.tokens"]["data"]).reshape(-1)
-    report["tokens_equal"] = bool((tokens == theirs["lang.tokens"]).all())
-    return report
+def run_ours(tool, workers, batches, sets, dump=None):
+    cmd = [str(tool), str(CONFIG), str(workers), str(batches), str(dump) if dump else "-", *sets]
+    return json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
+
+
+class OursDump:
+    """ours_workers_0's first-run batches (pipeline_sample_bench's DUMP.raw / DUMP.json)."""
+
+    def __init__(self, prefix):
+        self.raw = np.memmap(f"{prefix}.raw", dtype=np.uint8, mode="r")
+        self.layout = json.loads(pathlib.Path(f"{prefix}.json").read_text())["batches"]
+
+    def batch(self, b):
+        out = {}
+        for key, v in self.layout[b].items():
+            if isinstance(v, list):
+                out[key] = v
+            else:
+                dtype = np.bool_ if v["dtype"] == "bool" else np.dtype(v["dtype"])
+                out[key] = self.raw[v["offset"]:v["offset"] + v["nbytes"]].view(dtype).reshape(v["shape"])
+        return out
+
+
+def new_stats():
+    return {"batches_compared": 0, "keys_only_ours": [], "keys_only_python": [], "shape_mismatches": [],
+            "exact_keys_differing": {}, "float_max_abs_diff": {}, "float_keys_over_tolerance": []}
+
+
+def compare_batch(ours, theirs, stats):
+    stats["batches_compared"] += 1
+    for k in sorted(set(ours) - set(theirs)):
+        if k not in stats["keys_only_ours"]:
+            stats["keys_only_ours"].append(k)
+    for k in sorted(set(theirs) - set(ours)):
+        if k not in stats["keys_only_python"]:
+            stats["keys_only_python"].append(k)
+    for k in sorted(set(ours) & set(theirs)):
+        a, b = ours[k], theirs[k]
+        if isinstance(a, list) or isinstance(b, list):  # string lists (task, prompt): identical
+            if list(a) != list(b):
+                stats["exact_keys_differing"][k] = stats["exact_keys_differing"].get(k, 0) + 1
+            continue
+        b = np.asarray(b)
+        if tuple(a.shape) != tuple(b.shape):
+            if k not in stats["shape_mismatches"]:
+                stats["shape_mismatches"].append(k)
+            continue
+        if k in FLOAT_TOLERANCE:
+            diff = float(np.abs(a.astype(np.float64) - b.astype(np.float64)).max()) if a.size else 0.0
+            stats["float_max_abs_diff"][k] = max(stats["float_max_abs_diff"].get(k, 0.0), diff)
+            if diff > FLOAT_TOLERANCE[k] and k not in stats["float_keys_over_tolerance"]:
+                stats["float_keys_over_tolerance"].append(k)
+        elif not np.array_equal(a.astype(np.float64), b.astype(np.float64)):  # ids, masks, indices
+            stats["exact_keys_differing"][k] = stats["exact_keys_differing"].get(k, 0) + 1
+
+
+def stats_ok(s):
+    return not (s["keys_only_ours"] or s["keys_only_python"] or s["shape_mismatches"] or s["exact_keys_differing"]
+                or s["float_keys_over_tolerance"])
+
+
+def run_python(root, threads, reuse, tokenizer_path, warmup_index, index, dump, planted):
+    baseline = PythonPipeline(root, threads, tokenizer_path, reuse)
+    baseline.batch(warmup_index)  # warm-up, as ours (not compared)
+    stats = new_stats()
+    seconds = 0.0
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    for b, indices in enumerate(index):
+        start = time.perf_counter()
+        batch = baseline.batch(indices)
+        seconds += time.perf_counter() - start
+        if planted and b == 0:
+            batch["action"] = batch["action"].copy()
+            batch["action"].reshape(-1)[0] += np.float32(1e-3)  # a planted disagreement
+        compare_batch(dump.batch(b), batch, stats)
+    cpu_over_wall = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    baseline.close()
+    return {"seconds": seconds, "cpu_over_wall_incl_compare": cpu_over_wall, "agreement": stats}
 
 
 def main():
@@ -187,18 +291,48 @@ def main():
     parser.add_argument("--build-dir", default="build")
     parser.add_argument("--samples", type=int, default=200, help="timed samples (a multiple of the batch size 8)")
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", default=None)
+    parser.add_argument("--plant-disagreement", action="store_true",
+                        help="perturb one Python action value and one ours digest before the comparisons "
+                             "(tests both checks)")
     args = parser.parse_args()
+    if 0 not in args.workers:
+        sys.exit("pipeline_bench: --workers must include 0 (its first run is the reference dump)")
     build = pathlib.Path(args.build_dir).resolve()
-    binary, writer = build / "apps" / "fluxvla" / "fluxvla", build / "bench" / "data" / "lerobot_sample_bench"
-    for path in (binary, writer):
+    tool, writer = build / "bench" / "data" / "pipeline_sample_bench", build / "bench" / "data" / "lerobot_sample_bench"
+    for path in (tool, writer):
         if not path.exists():
             sys.exit(f"missing {path}: build the project first")
     batches = args.samples // BATCH
-    results = {"benchmark": "pi0_sample_pipeline", "config": str(CONFIG.relative_to(REPO)), "episodes": EPISODES,
+    ours_sides = [f"ours_workers_{w}" for w in args.workers]
+    threads = {**{f"ours_workers_{w}": {"loader_threads": w, "decoder_threads_per_reader": 1,
+                                         "note": "0: on the calling thread" if w == 0 else
+                                                 f"{w} loader threads, the calling thread consumes"}
+                  for w in args.workers},
+               "python_1_thread": {"python_threads": 1, "decoder_threads": 1},
+               "python_default_threads": {"python_threads": 1, "decoder_threads": "PyAV default (0: one per core)"},
+               "python_reuse_1_thread": {"python_threads": 1, "decoder_threads": 1}}
+    setup = {**{s: "pipeline built before timing (metadata, computed statistics, tokenizer); one warm-up batch "
+                   "(opens the readers' decoders, loads tables); decoders kept open (max_open_videos 64); tables "
+                   "loaded per reader on first use and kept" for s in ours_sides},
+             "python_1_thread": "PythonPipeline built before timing (metadata, pyarrow tables loaded and kept, "
+                                "statistics, tokenizer); one warm-up batch; per camera per sample a container is "
+                                "opened, seeked, decoded forward with every frame RGB-converted, and closed (LeRobot's "
+                                "pyav path): unlike ours, nothing kept open",
+             "python_default_threads": "as python_1_thread, PyAV's default codec threading",
+             "python_reuse_1_thread": "as python_1_thread, but containers opened on first use (warm-up batch) and "
+                                      "kept, seek per sample, only the returned frame converted: ours' caching"}
+    results = {"benchmark": "pi0_sample_pipeline", "command": " ".join(sys.argv),
+               "config": str(CONFIG.relative_to(REPO)), "episodes": EPISODES,
                "episode_length": LENGTH, "cameras": len(CAMERAS), "action_horizon": HORIZON, "pad_dim": PAD_DIM,
                "max_length": MAX_LEN, "batch_size": BATCH, "timed_samples": batches * BATCH, "warmup_batches": 1,
-               "machine_info": machine_info(), "variants": {}}
+               "repeats": args.repeats, "machine_info": machine_info(), "threads": threads, "setup": setup,
+               "timing": "per run the timed batches summed (ours: see bench/data/pipeline_sample_bench.cc; Python: "
+                         "the batch() calls, comparison excluded); median run per side with min-max; runs "
+                         "alternated (ABBA over repeats)",
+               "float_tolerance": FLOAT_TOLERANCE, "variants": {}}
+    all_ok = True
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
         tokenizer_path = tmp / "tokenizer.json"
@@ -207,36 +341,107 @@ def main():
             root = tmp / f"ds{camera_size}"
             subprocess.run([str(writer), "write", str(root), "v3.0", str(EPISODES), str(LENGTH), str(camera_size)], check=True,
                            env={"SVT_LOG": "1", "PATH": "/usr/bin:/bin"}, stdout=subprocess.DEVNULL)
-            sets = ["--set", f"data.dataset.root={root}",
-                    "--set", f"tokenizer_path={tokenizer_path}"]
-            bench_json = tmp / f"{name}.json"
-            fluxvla(binary, "data", "bench", CONFIG, *sets, "--batches", batches, "--workers", *args.workers,
-                    "--json", bench_json)
-            ours = {f"workers_{r['workers']}": r["samples_per_s"] for r in json.loads(bench_json.read_text())}
-            # The loader's epoch order (num_workers 0): the warm-up batch, then the timed ones.
-            first = json.loads(fluxvla(binary, "data", "preview", CONFIG, *sets, "--batch", "--json", "--max-elements",
-                                       10 ** 4, "--set", f"data.loader.batch_size={BATCH * (batches + 1)}"))
-            order = [int(i) for i in first["batch"]["index"]["data"]]
-            row = {"camera_size": camera_size, "resize": camera_size != OUT_SIZE, "fluxvla_samples_per_s": ours}
-            for label, threads in [("python_1_thread", 1), ("python_pyav_default_threads", None)]:
-                baseline = PythonPipeline(root, threads, tokenizer_path)
-                baseline.batch(order[:BATCH])  # warm-up, as ours
-                start = time.perf_counter()
-                for b in range(1, batches + 1):
-                    baseline.batch(order[b * BATCH:(b + 1) * BATCH])
-                row[f"{label}_samples_per_s"] = batches * BATCH / (time.perf_counter() - start)
-            one = row["python_1_thread_samples_per_s"]
-            row["ratio_fluxvla_1_thread_vs_python_1_thread"] = ours["workers_0"] / one
-            row["ratio_fluxvla_1_thread_vs_python_pyav_default_threads"] = ours["workers_0"] / row["python_pyav_default_threads_samples_per_s"]
-            row["ratio_fluxvla_vs_python_1_thread"] = {k: v / one for k, v in ours.items()}
-            row["parity_index_%d" % order[0]] = parity(binary, sets, PythonPipeline(root, 1, tokenizer_path), order[0])
+            sets = [f"data.dataset.root={root}", f"tokenizer_path={tokenizer_path}"]
+            dump_prefix = tmp / f"{name}_dump"
+            first = run_ours(tool, 0, batches, sets, dump_prefix)
+            dump = OursDump(dump_prefix)
+            warmup_index, index = first["warmup_index"], first["index"]
+            sides = {s: (lambda w: lambda: run_ours(tool, w, batches, sets))(w) for s, w in zip(ours_sides, args.workers)}
+            sides["python_1_thread"] = lambda: run_python(root, 1, False, tokenizer_path, warmup_index, index, dump,
+                                                          args.plant_disagreement)
+            sides["python_default_threads"] = lambda: run_python(root, None, False, tokenizer_path, warmup_index, index,
+                                                                 dump, False)
+            sides["python_reuse_1_thread"] = lambda: run_python(root, 1, True, tokenizer_path, warmup_index, index,
+                                                                dump, False)
+            order = list(sides)
+            runs = {k: [] for k in order}
+            runs["ours_workers_0"].append(first)
+            planted_done = False
+            for r in range(args.repeats):
+                for k in (order if r % 2 == 0 else order[::-1]):
+                    if r == 0 and k == "ours_workers_0":
+                        continue  # the dumping run above is repeat 0's ours_workers_0
+                    runs[k].append(sides[k]())
+                    if k == "python_1_thread" and not planted_done:
+                        planted_done = True
+                        sides[k] = lambda: run_python(root, 1, False, tokenizer_path, warmup_index, index, dump, False)
+            row = {"camera_size": camera_size, "resize": camera_size != OUT_SIZE}
+            for k in order:
+                secs = [x["seconds"] for x in runs[k]]
+                med = statistics.median(secs)
+                n = batches * BATCH
+                row[k] = {"samples_per_s": n / med, "samples_per_s_min": n / max(secs),
+                          "samples_per_s_max": n / min(secs), "seconds_runs": secs,
+                          "threads": threads[k], "setup": setup[k]}
+                if k.startswith("ours"):
+                    row[k]["next_seconds_runs"] = [x["next_seconds"] for x in runs[k]]
+                    row[k]["loop_seconds_runs"] = [x["loop_seconds"] for x in runs[k]]
+                    row[k]["digest_seconds_runs"] = [x["digest_seconds"] for x in runs[k]]
+                else:
+                    row[k]["cpu_over_wall_incl_compare"] = [x["cpu_over_wall_incl_compare"] for x in runs[k]]
+
+            def ratio(ours, theirs, label):
+                paired = [b["seconds"] / a["seconds"] for a, b in zip(runs[ours], runs[theirs])]
+                return {"what": label, "ratio_of_medians": row[ours]["samples_per_s"] / row[theirs]["samples_per_s"],
+                        "per_repeat_min": min(paired), "per_repeat_max": max(paired)}
+
+            row["ratios"] = {
+                "ours_workers_0_vs_python_1_thread": ratio(
+                    "ours_workers_0", "python_1_thread",
+                    "THE ratio: one thread each; our default caching (decoders kept open) vs LeRobot's (reopen)"),
+                "ours_workers_0_vs_python_reuse_1_thread": ratio(
+                    "ours_workers_0", "python_reuse_1_thread", "one thread each, the same caching (kept open)"),
+                "ours_workers_0_vs_python_default_threads": ratio(
+                    "ours_workers_0", "python_default_threads",
+                    "ours on one thread vs LeRobot's path with PyAV's default threads"),
+            }
+            for w in args.workers:
+                if w > 0:
+                    row["ratios"][f"ours_workers_{w}_vs_python_1_thread"] = ratio(
+                        f"ours_workers_{w}", "python_1_thread",
+                        f"not like for like: {w} loader threads vs one Python thread (context only)")
+            if args.plant_disagreement and len(ours_sides) > 1:  # one run of another worker count differs
+                d0 = runs[ours_sides[1]][0]["digests"]
+                runs[ours_sides[1]][0]["digests"] = [{**d0[0], "action": d0[0]["action"] ^ 1}, *d0[1:]]
+            ours_runs_differing = sum(not (x["index"] == index and x["warmup_index"] == warmup_index and
+                                           x["digests"] == first["digests"]) for k in ours_sides for x in runs[k])
+            ours_ok = ours_runs_differing == 0
+            python = {}
+            for k in order:
+                if k.startswith("python"):
+                    worst = new_stats()
+                    for x in runs[k]:
+                        a = x["agreement"]
+                        worst["batches_compared"] = max(worst["batches_compared"], a["batches_compared"])
+                        for f in ("keys_only_ours", "keys_only_python", "shape_mismatches", "float_keys_over_tolerance"):
+                            worst[f] = sorted(set(worst[f]) | set(a[f]))
+                        for f in ("exact_keys_differing", "float_max_abs_diff"):
+                            for key, v in a[f].items():
+                                worst[f][key] = max(worst[f].get(key, 0), v)
+                    worst["runs_failing"] = sum(not stats_ok(x["agreement"]) for x in runs[k])
+                    python[k] = worst
+            python_ok = all(v["runs_failing"] == 0 and v["batches_compared"] == batches for v in python.values())
+            row["agreement"] = {"ours_runs_bit_identical_same_batches": ours_ok, "ours_runs_differing": ours_runs_differing,
+                                "python_vs_ours_worst_over_runs": python, "ok": bool(ours_ok and python_ok)}
+            if args.plant_disagreement:
+                row["agreement"]["planted"] = ("python_1_thread's first run: action[0] of timed batch 0 + 1e-3; "
+                                               f"{ours_sides[1:2]}'s first run: batch 0's action digest ^ 1")
+            all_ok &= row["agreement"]["ok"]
             results["variants"][name] = row
-            print(json.dumps({name: row}, indent=2), flush=True)
+            print(f"{name}: " + ", ".join(f"{k} {row[k]['samples_per_s']:.0f}/s" for k in order) +
+                  f"; x{row['ratios']['ours_workers_0_vs_python_1_thread']['ratio_of_medians']:.2f} vs python 1 thread"
+                  f", x{row['ratios']['ours_workers_0_vs_python_reuse_1_thread']['ratio_of_medians']:.2f} vs reuse"
+                  f"; agree {row['agreement']['ok']}", flush=True)
+            del dump
+    results["agreement_ok"] = all_ok
     text = json.dumps(results, indent=2)
     if args.out:
         pathlib.Path(args.out).write_text(text + "\n")
     else:
         print(text)
+    if not all_ok:
+        print("pipeline_bench: the two sides disagree (see variants.*.agreement)", file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":
