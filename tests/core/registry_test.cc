@@ -226,6 +226,33 @@ TEST_F(RegistryTest, NewCategoriesCanBeDeclared) {
   EXPECT_EQ(registry_.category("Custom").doc, "A custom category.");
 }
 
+// A copy resolves nested components through itself: with the original destroyed (ASan would
+// report a use after free if an entry still pointed at it) and a type added to the copy only.
+struct NegateStep : Step {
+  struct Options {
+    template <class V>
+    void visit(V&) {}
+  };
+  NegateStep(Options, int) {}
+  int apply(int x) const override { return -x; }
+};
+
+TEST_F(RegistryTest, CopiesResolveAndBuildThroughThemselves) {
+  auto original = std::make_unique<Registry>();
+  register_test_module(*original);
+  Registry copy = *original;
+  copy.add<Step, NegateStep>("Negate", "Negates (the copy only).");
+  original.reset();
+  const ConfigValue block = cfg("type: Chain\nsteps:\n  - type: Negate\n  - {type: Add, amount: 3}\n");
+  EXPECT_EQ(copy.resolve("TrainRunner", block, "train").find("steps")->as_list()[0].find("type")->as_string(),
+            "Negate");
+  EXPECT_EQ(copy.build<Pipeline>(block, "train")->run(2), -2 + 3);
+  Registry moved = std::move(copy);
+  EXPECT_EQ(moved.build<Pipeline>(block, "train")->run(5), -5 + 3);
+  // The fixture's registry never saw the copy's type.
+  FLUXVLA_EXPECT_THROW_WITH(registry_.resolve("TrainRunner", block, "train"), ConfigError, "Negate");
+}
+
 // Every registered type constructs from its defaults (STYLE.md 9), here for the test module.
 TEST_F(RegistryTest, EveryTypeResolvesFromDefaults) {
   for (const auto& name : registry_.category("Transform").types) {

@@ -348,8 +348,14 @@ class OptionParser {
     if (v == nullptr) {
       if (is_required) missing_required(path);
       if constexpr (std::is_same_v<T, ConfigValue>) return;
-      // Absent component fields still record where they would sit.
-      if constexpr (requires { value->path; }) value->path = path;
+      // Absent component fields still record where they would sit, and a default component (a
+      // family's default slot, e.g. `vision: {type: ConvEncoder}`) is resolved like a given one,
+      // so the resolved config holds its every option and resolving it again is the identity.
+      if constexpr (requires { value->path; }) {
+        value->path = path;
+        if (value->is_set() && ctx_.registry != nullptr)
+          *value = OptionTraits<T>::parse(value->config, path, ctx_);
+      }
       return;
     }
     *value = OptionTraits<T>::parse(*v, path, ctx_);

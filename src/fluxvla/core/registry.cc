@@ -154,7 +154,7 @@ ConfigValue Registry::resolve(std::string_view category_name, const ConfigValue&
                               const std::string& path) const {
   std::string type_name;
   const Entry& entry = entry_for(category_name, config, path, &type_name);
-  ConfigValue options = entry.resolve_options(config, path);
+  ConfigValue options = entry.resolve_options(*this, config, path);
   ConfigValue out = ConfigValue::map();
   out.set("type", ConfigValue::string(type_name));
   for (auto& [k, v] : options.as_map()) out.set(k, std::move(v));

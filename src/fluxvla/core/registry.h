@@ -22,6 +22,9 @@
 //
 // Thread-safety: registration is not thread-safe; once populated, all const methods may be
 // called concurrently.
+// Copy and move: a Registry is a value. Its entries hold no pointer to the registry that made
+// them, so a copy (or a moved-to registry) resolves and builds through itself, independently of
+// the original's lifetime; adding types to a copy does not change the original.
 #pragma once
 
 #include <algorithm>
@@ -151,7 +154,9 @@ class Registry {
  private:
   struct Entry {
     TypeInfo info;
-    std::function<ConfigValue(const ConfigValue&, const std::string&)> resolve_options;
+    // Takes the registry it runs in instead of capturing one: a copied Registry must resolve
+    // nested components through itself, never through (a possibly destroyed) original.
+    std::function<ConfigValue(const Registry&, const ConfigValue&, const std::string&)> resolve_options;
     std::any factory;  // FactoryOf<Base>
   };
   struct Category {
@@ -170,9 +175,8 @@ class Registry {
     Category& cat = category_for_add(Base::kRegistryCategory, std::type_index(typeid(Base)), name);
     Entry entry;
     entry.info = {cat.info.name, name, std::move(doc), describe_options<Options>()};
-    const Registry* self = this;
-    entry.resolve_options = [self](const ConfigValue& config, const std::string& path) {
-      ParseContext ctx{self};
+    entry.resolve_options = [](const Registry& self, const ConfigValue& config, const std::string& path) {
+      ParseContext ctx{&self};
       return dump_options(parse_options<Options>(config, path, ctx, {"type"}));
     };
     entry.factory = make_factory<Base, Options>(make, std::type_identity<BuildArgsOf<Base>>{});
