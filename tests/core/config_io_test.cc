@@ -105,13 +105,13 @@ ConfigValue random_tree(Rng* rng, int depth) {
 }
 
 TEST_F(ConfigIoTest, RandomTreesRoundTrip) {
-  const uint64_t seed = 20261212;
+  FLUXVLA_TEST_SEED_SCOPE(seed, 20261212);
   Rng rng(seed);
-  for (int trial = 0; trial < 500; ++trial) {
+  for (int trial = 0; trial < testing::test_repeat(500); ++trial) {
     ConfigValue tree = ConfigValue::map();
     tree.set("root", random_tree(&rng, 4));
     const std::string block = to_yaml(tree);
-    ASSERT_EQ(parse_yaml(block), tree) << "seed " << seed << " trial " << trial << "\n" << block;
+    ASSERT_EQ(parse_yaml(block), tree) << "trial " << trial << "\n" << block;
     const std::string flow = to_flow_yaml(tree);
     ASSERT_EQ(parse_yaml(flow), tree) << "seed " << seed << " trial " << trial << "\n" << flow;
   }

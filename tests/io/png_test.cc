@@ -17,14 +17,16 @@ Array random_image(uint64_t seed) {
 }
 
 TEST_F(PngTest, RoundTripIsLossless) {
-  const Array img = random_image(3);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 3);
+  const Array img = random_image(seed);
   const std::string png = encode_png(img);
   EXPECT_EQ(png.substr(1, 3), "PNG");
   EXPECT_TRUE(decode_png({reinterpret_cast<const uint8_t*>(png.data()), png.size()}).equals(img));
 }
 
 TEST_F(PngTest, CorruptAndTruncatedDataAreErrors) {
-  const std::string png = encode_png(random_image(4));
+  FLUXVLA_TEST_SEED_SCOPE(seed, 4);
+  const std::string png = encode_png(random_image(seed));
   for (size_t cut : {size_t{0}, size_t{8}, size_t{30}, png.size() / 2, png.size() - 13}) {
     EXPECT_THROW(decode_png({reinterpret_cast<const uint8_t*>(png.data()), cut}, "frame 7"), FormatError)
         << cut;

@@ -202,13 +202,16 @@ TEST_F(SafetensorsTest, EveryTruncationIsAFormatError) {
   }
 }
 
-TEST_F(SafetensorsTest, RandomCorruptionNeverCrashes) {
+// Every corrupted file either opens (flips inside the data section are legal: any bytes are a
+// valid tensor) and yields tensors of the declared size, or fails with a FormatError naming the
+// file; both outcomes must occur.
+TEST_F(SafetensorsTest, RandomCorruptionIsReadOrANamedError) {
   const std::string good = serialize_safetensors(all_dtypes(), {{"format", "pt"}});
-  const uint32_t seed = 1234;
-  std::mt19937 rng(seed);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 1234);
+  std::mt19937_64 rng(seed);
   TempDir dir;
-  int accepted = 0;
-  for (int iter = 0; iter < 300; ++iter) {
+  int accepted = 0, rejected = 0;
+  for (int iter = 0; iter < testing::test_repeat(300); ++iter) {
     std::string bytes = good;
     const int flips = 1 + static_cast<int>(rng() % 4);
     for (int f = 0; f < flips; ++f) bytes[rng() % bytes.size()] = static_cast<char>(rng() & 0xff);
@@ -218,16 +221,21 @@ TEST_F(SafetensorsTest, RandomCorruptionNeverCrashes) {
       for (const auto& t : file.tensors()) {
         try {
           const Array a = file.tensor(t.name);
-          ASSERT_EQ(a.nbytes(), t.nbytes());
-        } catch (const FormatError&) {
+          ASSERT_EQ(a.nbytes(), t.nbytes()) << "iteration " << iter << " tensor " << t.name;
+        } catch (const FormatError& e) {
+          EXPECT_NE(std::string(e.what()).find(t.name), std::string::npos)
+              << "iteration " << iter << ": " << e.what();
         }
       }
       ++accepted;
-    } catch (const FormatError&) {
+    } catch (const FormatError& e) {
+      ++rejected;
+      EXPECT_NE(std::string(e.what()).find("c.st"), std::string::npos)
+          << "iteration " << iter << ": " << e.what();
     }
   }
-  SCOPED_TRACE("seed " + std::to_string(seed));
-  EXPECT_GT(accepted, 0);  // flips inside the data section are legal
+  EXPECT_GT(accepted, 0);
+  EXPECT_GT(rejected, 0);
 }
 
 }  // namespace

@@ -75,12 +75,13 @@ class AutoregressivePolicyTest : public testing::FluxvlaTest {
 };
 
 TEST_F(AutoregressivePolicyTest, ActionTokensAreExactlyTheActionBinTokenizers) {
+  const uint64_t seed = trace_seed(7);
   for (auto convention : {data::ActionBinConvention::kOpenVla, data::ActionBinConvention::kUniform}) {
     data::ActionBinOptions o;
     o.num_bins = 256;
     o.convention = convention;
     const data::ActionBinTokenizer tok(o, 1000);
-    torch::manual_seed(7);
+    torch::manual_seed(seed);
     // Random values beyond the clip range, the bounds themselves, every edge and its neighbours.
     std::vector<float> values;
     const torch::Tensor r = torch::rand({4000}) * 2.6 - 1.3;

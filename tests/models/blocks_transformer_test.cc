@@ -23,7 +23,7 @@ class ModelBlocksTest : public testing::FluxvlaTest {
  protected:
   void SetUp() override {
     FluxvlaTest::SetUp();
-    torch::manual_seed(kSeed);
+    torch::manual_seed(trace_seed(kSeed));
   }
   static constexpr uint64_t kSeed = 1234;
 };

@@ -17,7 +17,7 @@ class VisionBlocksTest : public testing::FluxvlaTest {
  protected:
   void SetUp() override {
     FluxvlaTest::SetUp();
-    torch::manual_seed(99);
+    torch::manual_seed(trace_seed(99));
   }
 };
 

@@ -17,7 +17,7 @@ class EncodersTest : public testing::FluxvlaTest {
   void SetUp() override {
     FluxvlaTest::SetUp();
     register_models(registry_);
-    torch::manual_seed(4);
+    torch::manual_seed(trace_seed(4));
   }
   std::shared_ptr<VisionEncoder> vision(const std::string& yaml, ImageGeometry g = {32, 32, 3}) {
     return std::shared_ptr<VisionEncoder>(

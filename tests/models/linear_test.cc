@@ -18,8 +18,10 @@ class LoraTest : public testing::FluxvlaTest {
  protected:
   void SetUp() override {
     FluxvlaTest::SetUp();
-    torch::manual_seed(3);
+    seed_ = trace_seed(3);
+    torch::manual_seed(seed_);
   }
+  uint64_t seed_ = 0;
   testing::TempDir dir_;
 };
 
@@ -52,9 +54,9 @@ void randomize_adapters(torch::nn::Module& m) {
 }
 
 TEST_F(LoraTest, PlainLinearEqualsTorchLinear) {
-  torch::manual_seed(5);
+  torch::manual_seed(seed_);
   torch::nn::Linear reference(7, 3);
-  torch::manual_seed(5);
+  torch::manual_seed(seed_);
   Linear ours(7, 3);
   EXPECT_TRUE(torch::equal(reference->weight, ours->weight));
   EXPECT_TRUE(torch::equal(reference->bias, ours->bias));
@@ -112,7 +114,7 @@ TEST_F(LoraTest, MergedModelEqualsTheAdapterModel) {
   EXPECT_GT(adapter_out.abs().max().item<double>(), 0.1);
 
   // 2. In the saved checkpoint, loaded strictly into a model that never had adapters.
-  torch::manual_seed(99);
+  torch::manual_seed(seed_ + 1);  // any other initialization: the strict load overwrites it
   auto plain = tiny_decoder();
   const StateDict merged =
       merge_lora_state_dict(read_state_dict(dir_.path() / "adapter.safetensors"), 6.0 / 3);
@@ -121,7 +123,7 @@ TEST_F(LoraTest, MergedModelEqualsTheAdapterModel) {
   EXPECT_LT((plain_out - adapter_out).abs().max().item<double>(), 1e-5);
   EXPECT_TRUE(torch::allclose(plain_out, merged_out, 0, 1e-6));
   // The adapter actually mattered: the base weights alone give other outputs.
-  torch::manual_seed(3);
+  torch::manual_seed(seed_);  // the fixture's initialization: the adapted model's base weights
   auto base = tiny_decoder();
   EXPECT_GT((base->forward(base->embed(ids)) - adapter_out).abs().max().item<double>(), 1e-3);
 }

@@ -100,6 +100,7 @@ TEST_F(Pi0PolicyTest, AcceptanceForBothVariants) {
 }
 
 TEST_F(Pi0PolicyTest, CachedPrefixPathEqualsTheJointPass) {
+  const uint64_t seed = trace_seed(8);
   for (const bool adaptive : {false, true}) {
     SCOPED_TRACE(adaptive ? "adaRMS expert" : "RMSNorm expert");
     DecoderModelOptions vlm;
@@ -111,7 +112,7 @@ TEST_F(Pi0PolicyTest, CachedPrefixPathEqualsTheJointPass) {
     vlm.layer.num_kv_heads = 2;
     vlm.layer.head_dim = 6;
     vlm.apply_family(DecoderFamily::kGemma);
-    torch::manual_seed(8);
+    torch::manual_seed(seed);
     MixtureTransformer mt(vlm, ActionExpertOptions{12, 20, adaptive ? 12 : 0});
     if (adaptive) {
       // Zero-initialized modulation would hide condition bugs: give it values.

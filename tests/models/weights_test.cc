@@ -25,7 +25,7 @@ class WeightsTest : public testing::FluxvlaTest {
  protected:
   void SetUp() override {
     FluxvlaTest::SetUp();
-    torch::manual_seed(7);
+    torch::manual_seed(trace_seed(7));
   }
   testing::TempDir dir_;
 };

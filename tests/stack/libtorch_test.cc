@@ -31,7 +31,7 @@ std::vector<std::string> loaded_libraries() {
 }
 
 TEST_F(LibtorchStackTest, MatmulMatchesNaiveProduct) {
-  torch::manual_seed(0);
+  torch::manual_seed(trace_seed(0));
   const auto a = torch::randn({64, 48}, torch::kFloat64);
   const auto b = torch::randn({48, 32}, torch::kFloat64);
   const auto c = torch::matmul(a, b);

@@ -41,8 +41,8 @@ TEST_F(ActionBinsTest, RoundTripErrorIsAtMostHalfABin) {
     o.convention = c;
     const ActionBinTokenizer bins(o, kVocab);
     const double half = c == ActionBinConvention::kOpenVla ? 1.0 / 255.0 : 1.0 / 256.0;
-    const uint32_t seed = 1234;
-    std::mt19937 rng(seed);
+    FLUXVLA_TEST_SEED_SCOPE(seed, 1234);
+    std::mt19937_64 rng(seed);
     std::uniform_real_distribution<float> dist(-1.2f, 1.2f);
     std::vector<float> actions(4096);
     for (float& a : actions) a = dist(rng);

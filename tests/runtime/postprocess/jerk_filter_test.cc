@@ -14,13 +14,11 @@ using testing::build;
 using testing::limit_ratio;
 using testing::random_reference;
 using testing::test_repeat;
-using testing::test_seed;
 
 class JerkFilterTest : public fluxvla::testing::FluxvlaTest {};
 
 TEST_F(JerkFilterTest, RandomReferencesNeverViolateLimitsInEitherMode) {
-  const uint64_t seed = test_seed(41);
-  SCOPED_TRACE("seed " + std::to_string(seed) + " (FLUXVLA_TEST_SEED to reproduce)");
+  FLUXVLA_TEST_SEED_SCOPE(seed, 41);
   Rng rng(seed);
   for (int c = 0; c < test_repeat(40); ++c) {
     const int64_t H = rng.uniform_int(3, 60), D = rng.uniform_int(1, 6);

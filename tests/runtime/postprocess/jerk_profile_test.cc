@@ -12,7 +12,6 @@ namespace fluxvla::postprocess {
 namespace {
 
 using testing::test_repeat;
-using testing::test_seed;
 
 class JerkProfileTest : public fluxvla::testing::FluxvlaTest {};
 
@@ -41,8 +40,7 @@ TEST_F(JerkProfileTest, AlreadyAtTargetIsEmpty) {
 }
 
 TEST_F(JerkProfileTest, RandomStartsReachTargetWithinLimits) {
-  const uint64_t seed = test_seed(11);
-  SCOPED_TRACE("seed " + std::to_string(seed) + " (FLUXVLA_TEST_SEED to reproduce)");
+  FLUXVLA_TEST_SEED_SCOPE(seed, 11);
   Rng rng(seed);
   for (int c = 0; c < test_repeat(400); ++c) {
     const KinematicLimits l{rng.uniform(0.2, 6), rng.uniform(0.5, 30), rng.uniform(1, 80)};

@@ -14,7 +14,6 @@ namespace fluxvla::postprocess {
 namespace {
 
 using testing::test_repeat;
-using testing::test_seed;
 
 class JointQpTest : public fluxvla::testing::FluxvlaTest {};
 
@@ -93,8 +92,7 @@ TEST_F(JointQpTest, MatchesCondensedSolutionWhenNoLimitIsActive) {
 }
 
 TEST_F(JointQpTest, RandomProblemsAreFeasibleAndNoWorseThanAFeasibleAlternative) {
-  const uint64_t seed = test_seed(21);
-  SCOPED_TRACE("seed " + std::to_string(seed) + " (FLUXVLA_TEST_SEED to reproduce)");
+  FLUXVLA_TEST_SEED_SCOPE(seed, 21);
   Rng rng(seed);
   for (int c = 0; c < test_repeat(40); ++c) {
     const int H = static_cast<int>(rng.uniform_int(3, 60));
@@ -182,8 +180,7 @@ TEST_F(JointQpTest, InfeasibleInitialStateIsReported) {
 }
 
 TEST_F(JointQpTest, RandomInfeasibleStartsAreNeverReportedSolved) {
-  const uint64_t seed = test_seed(22);
-  SCOPED_TRACE("seed " + std::to_string(seed) + " (FLUXVLA_TEST_SEED to reproduce)");
+  FLUXVLA_TEST_SEED_SCOPE(seed, 22);
   Rng rng(seed);
   for (int c = 0; c < test_repeat(30); ++c) {
     const int H = static_cast<int>(rng.uniform_int(3, 50));

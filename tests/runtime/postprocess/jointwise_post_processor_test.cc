@@ -40,7 +40,7 @@ class JointwiseTest : public fluxvla::testing::FluxvlaTest,
 // Two consecutive chunks, the second starting `advance` periods later: stitched prefix equals
 // the previous output at those timestamps, and the boundary is continuous within the limits.
 void check_stitching(const char* type, uint64_t seed, int cases) {
-  SCOPED_TRACE(std::string(type) + " seed " + std::to_string(seed) + " (FLUXVLA_TEST_SEED to reproduce)");
+  SCOPED_TRACE(std::string(type) + " " + fluxvla::testing::seed_trace(seed));
   Rng rng(seed);
   for (int c = 0; c < cases; ++c) {
     const int64_t H = rng.uniform_int(12, 50), D = 3, S = rng.uniform_int(1, 8);
@@ -112,7 +112,8 @@ TEST_P(JointwiseTest, StitchNearTheEndOfAFastPreviousChunkStaysFeasible) {
 }
 
 TEST_P(JointwiseTest, StitchNeedsCoverage) {
-  Rng rng(3);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 3);
+  Rng rng(seed);
   auto pp = build(fmt::format("{{type: {}, stitch_steps: 4}}", GetParam()), 20, 2);
   Trajectory out;
   pp->process(random_reference(&rng, 20, 2, 0.0, 0.05), &out);
@@ -128,7 +129,8 @@ TEST_P(JointwiseTest, StitchNeedsCoverage) {
 
 TEST_P(JointwiseTest, NonFiniteReferenceFallsBackToHoldForThatJointOnly) {
   expect_warnings();
-  Rng rng(4);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 4);
+  Rng rng(seed);
   auto pp = build(fmt::format("{{type: {}}}", GetParam()), 20, 3);
   Trajectory ref = random_reference(&rng, 20, 3, 0.0, 0.05);
   ref.positions[7 * 3 + 1] = std::nan("");
@@ -146,7 +148,8 @@ TEST_P(JointwiseTest, NonFiniteReferenceFallsBackToHoldForThatJointOnly) {
 }
 
 TEST_P(JointwiseTest, WrongLayoutThrowsAndKeepsState) {
-  Rng rng(6);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 6);
+  Rng rng(seed);
   auto pp = build(fmt::format("{{type: {}, stitch_steps: 2}}", GetParam()), 20, 2);
   Trajectory out;
   pp->process(random_reference(&rng, 20, 2, 0.0, 0.05), &out);
@@ -163,7 +166,8 @@ TEST_P(JointwiseTest, WrongLayoutThrowsAndKeepsState) {
 }
 
 TEST_P(JointwiseTest, ProcessDoesNotAllocateAfterTheFirstCall) {
-  Rng rng(8);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 8);
+  Rng rng(seed);
   for (int threads : {1, 2}) {
     auto pp = build(
         fmt::format("{{type: {}, stitch_steps: 3, num_threads: {}, mode: settle}}", GetParam(), threads), 50,
@@ -203,7 +207,8 @@ TEST_F(FallbackTest, InfeasibleStartFallsBackToTheClampedReference) {
 }
 
 TEST_F(FallbackTest, SolverBudgetExhaustionFallsBack) {
-  Rng rng(12);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 12);
+  Rng rng(seed);
   auto pp = build("{type: JointMpc, max_iterations: 1}", 30, 2);
   Trajectory out;
   const PostProcessReport& report = pp->process(random_reference(&rng, 30, 2, 0, 0.03), &out);

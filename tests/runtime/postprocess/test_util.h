@@ -15,19 +15,13 @@
 #include "fluxvla/core/rng.h"
 #include "fluxvla/runtime/postprocess/post_processor.h"
 #include "fluxvla/runtime/postprocess/postprocess.h"
+#include "test_support.h"
 
 namespace fluxvla::postprocess::testing {
 
-// Seed for randomized tests: FLUXVLA_TEST_SEED overrides; printed by SCOPED_TRACE at call sites.
-inline uint64_t test_seed(uint64_t fallback) {
-  const char* s = std::getenv("FLUXVLA_TEST_SEED");
-  return s ? std::strtoull(s, nullptr, 10) : fallback;
-}
-// Number of random cases: FLUXVLA_TEST_REPEAT multiplies it (soak runs).
-inline int test_repeat(int base) {
-  const char* s = std::getenv("FLUXVLA_TEST_REPEAT");
-  return base * (s ? std::max(1, std::atoi(s)) : 1);
-}
+// The shared seed helpers (tests/test_support.h): FLUXVLA_TEST_SEED / FLUXVLA_TEST_REPEAT.
+using fluxvla::testing::test_repeat;
+using fluxvla::testing::test_seed;
 
 inline const Registry& test_registry() {
   static const Registry* registry = [] {
