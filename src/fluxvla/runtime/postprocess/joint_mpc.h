@@ -25,16 +25,18 @@ namespace fluxvla::postprocess {
 
 class JointMpc final : public JointwisePostProcessor {
  public:
+  // The solver's own structs (MpcWeights, InteriorPointSettings) hold the one copy of the
+  // defaults; these fields start from them.
   struct Options : CommonPostProcessOptions {
-    double tracking_weight = 3.0;
-    double regularization = 1e-4;
+    double tracking_weight = MpcWeights{}.tracking;
+    double regularization = MpcWeights{}.regularization;
     std::optional<double> terminal_weight;  // null: 1.0 in settle mode, 0.0 in tracking mode
     std::optional<double> stop_weight;      // null: 1.0 in settle mode, 0.0 in tracking mode
     std::optional<double> period_s;         // expected command period: build the QPs up front
-    int64_t max_iterations = 50;
-    double tolerance = 1e-9;
+    int64_t max_iterations = InteriorPointSettings{}.max_iterations;
+    double tolerance = InteriorPointSettings{}.tolerance;
     bool warm_start = false;
-    bool viable_terminal_state = true;
+    bool viable_terminal_state = MpcWeights{}.viable_terminal_state;
 
     template <class V>
     void visit(V& v) {

@@ -48,6 +48,10 @@ class JointwisePostProcessor : public PostProcessor {
   // Calls and fallbacks since construction (diagnostics counters, STYLE.md 12).
   int64_t num_calls() const { return num_calls_; }
   int64_t num_fallbacks() const { return total_fallbacks_; }
+  // The continuous channels (action columns) this processor solves, and the limits it enforces on
+  // each of them (per-joint, after broadcasting a one-value list), in the same order.
+  const std::vector<int64_t>& channels() const { return channels_; }
+  const std::vector<KinematicLimits>& limits() const { return limits_; }
 
  protected:
   // Validates `common` against `layout` (throws ConfigError naming `path`) and preallocates.
@@ -63,8 +67,6 @@ class JointwisePostProcessor : public PostProcessor {
 
   const CommonPostProcessOptions& common() const { return common_; }
   int num_joints() const { return static_cast<int>(channels_.size()); }
-  const std::vector<int64_t>& channels() const { return channels_; }
-  const std::vector<KinematicLimits>& limits() const { return limits_; }
 
  private:
   void run_joint(int slot, const Trajectory& reference, int64_t first_row, int warm_shift);

@@ -52,9 +52,10 @@ struct CommonPostProcessOptions {
   ExecutionMode mode = ExecutionMode::kTracking;
   std::vector<int64_t> joint_indices;  // empty = every channel is continuous
   int64_t stitch_steps = 0;
-  std::vector<double> max_velocity = {5.0};
-  std::vector<double> max_acceleration = {20.0};
-  std::vector<double> max_jerk = {20.0};
+  // One value for every joint by default, from KinematicLimits (the one copy of these defaults).
+  std::vector<double> max_velocity = {KinematicLimits{}.max_velocity};
+  std::vector<double> max_acceleration = {KinematicLimits{}.max_acceleration};
+  std::vector<double> max_jerk = {KinematicLimits{}.max_jerk};
   FallbackKind fallback = FallbackKind::kClampedReference;
   int64_t num_threads = 1;
   double limit_tolerance = 1e-6;
