@@ -2,6 +2,8 @@
 
 #include <gtest/gtest-spi.h>
 
+#include <algorithm>
+
 #include "test_support.h"
 
 namespace fluxvla {
@@ -37,11 +39,26 @@ TEST_F(LoggingTest, ParsesLevels) {
   FLUXVLA_EXPECT_THROW_WITH(parse_log_level("loud"), InvalidArgument, "unknown log level 'loud'");
 }
 
-TEST_F(LoggingTest, RankPrefixDoesNotBreakLogging) {
-  set_log_rank(1);
-  log_debug("with rank");
+// What reaches stderr: the level, then the rank prefix once a rank is set, then the message;
+// filtered levels print nothing.
+TEST_F(LoggingTest, RankPrefixAndLevelFilterShapeTheOutput) {
+  const LogLevel old = log_level();
+  set_log_level(LogLevel::kInfo);
+  ::testing::internal::CaptureStderr();
+  set_log_rank(3);
+  log_info("with rank {}", 3);
+  log_debug("filtered out");
   set_log_rank(-1);
-  SUCCEED();
+  log_info("without rank");
+  const std::string out = ::testing::internal::GetCapturedStderr();
+  set_log_level(old);
+  EXPECT_NE(out.find("] [info] [rank 3] with rank 3\n"), std::string::npos) << out;
+  EXPECT_NE(out.find("] [info] without rank\n"), std::string::npos) << out;
+  EXPECT_EQ(out.find("filtered out"), std::string::npos) << out;
+  EXPECT_EQ(out.find("[rank 3] without rank"), std::string::npos) << out;
+  // One line per printed message, each starting with the timestamp.
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 2) << out;
+  EXPECT_EQ(out.rfind("[20", 0), 0u) << out;
 }
 
 // The fixture itself: a warning without expect_warnings() must fail the test. Checked through

@@ -7,6 +7,9 @@
 
 #include <fmt/format.h>
 
+#include <map>
+#include <set>
+
 #include "fluxvla/core/config_io.h"
 #include "fluxvla/core/error.h"
 #include "fluxvla/models/flow_matching.h"
@@ -127,7 +130,7 @@ constexpr const char* kFlow =
     "8]}}";
 
 TEST_F(PolicyFamiliesTest, FlowConventionsInterpolateAndIntegrateExactly) {
-  torch::manual_seed(0);
+  torch::manual_seed(trace_seed(0));
   const torch::Tensor a = torch::randn({2, 5, 4}), eps = torch::randn({2, 5, 4});
   for (FlowConvention c : {FlowConvention::kPi0, FlowConvention::kGroot}) {
     const auto [x_clean, u] = flow_interpolate(a, eps, torch::full({2, 5}, flow_clean_time(c)), c);
@@ -211,7 +214,7 @@ TEST_F(PolicyFamiliesTest, GuidanceWeightSchedules) {
 }
 
 TEST_F(PolicyFamiliesTest, GuidanceMatchesItsFormulaAndTheVjpMatchesFiniteDifferences) {
-  torch::manual_seed(3);
+  torch::manual_seed(trace_seed(3));
   const torch::Tensor m = torch::randn({2, 2}, torch::kFloat64);
   const auto fn = [&](const torch::Tensor& x) { return torch::tanh(torch::matmul(x, m)) + 0.3 * x * x; };
   const torch::Tensor x = torch::randn({1, 3, 2}, torch::kFloat64),
@@ -451,6 +454,43 @@ TEST_F(PolicyFamiliesTest, EveryFamilyTakesLoraAdapters) {
       }
     }
     EXPECT_GE(adapters, 4);
+    // Two SGD steps over every parameter: the adapted layers' base weights and biases stay
+    // bit-identical, both adapter matrices move (B first, zero-initialized; then A), and so do
+    // layers without adapters (LoRA freezes only what it adapts).
+    std::map<std::string, torch::Tensor> before;
+    for (const auto& p : model->named_parameters()) before[p.key()] = p.value().detach().clone();
+    {
+      torch::optim::SGD sgd(model->parameters(), torch::optim::SGDOptions(0.5));
+      for (int step = 0; step < 2; ++step) {
+        sgd.zero_grad();
+        model->forward(tiny_batch(4, 3)).loss.backward();
+        sgd.step();
+      }
+    }
+    std::set<std::string> adapted_layers;
+    for (const auto& [name, _] : before) {
+      const size_t at = name.find(".lora_A.weight");
+      if (at != std::string::npos) adapted_layers.insert(name.substr(0, at));
+    }
+    EXPECT_EQ(static_cast<int64_t>(adapted_layers.size()) * 2, adapters);
+    int64_t moved_adapters = 0, moved_others = 0;
+    for (const auto& p : model->named_parameters()) {
+      const bool moved = !torch::equal(p.value(), before.at(p.key()));
+      if (p.key().find(".lora_") != std::string::npos) {
+        moved_adapters += moved;
+        // An adapter may only stay put on a dead path (no gradient reaches it: pi0's last VLM
+        // layer's q_proj, whose queries only feed the VLM's unused last MLP).
+        const bool has_gradient =
+            p.value().grad().defined() && p.value().grad().abs().sum().item<double>() > 0;
+        EXPECT_TRUE(moved || !has_gradient) << p.key() << ": an adapter with a gradient did not train";
+      } else if (adapted_layers.count(p.key().substr(0, p.key().rfind('.'))) != 0) {
+        EXPECT_FALSE(moved) << p.key() << ": the base of an adapted layer trained";
+      } else {
+        moved_others += moved;
+      }
+    }
+    EXPECT_GE(moved_adapters, adapters - 2);
+    EXPECT_GT(moved_others, 0);
     torch::NoGradGuard g;
     for (auto& p : model->named_parameters()) {
       if (p.key().find("lora_B") != std::string::npos) p.value().normal_(0, 0.3);

@@ -29,7 +29,7 @@ float action_value(int64_t episode, int64_t frame, int64_t d) {
 // Episodes of the given lengths; state / action encode (episode, frame); one 32x48 camera whose
 // frame brightness encodes the frame index.
 void write_dataset(const std::filesystem::path& root, const std::vector<int64_t>& lengths,
-                   const std::string& task_prefix, bool camera = true) {
+                   const std::string& task_prefix, bool camera = true, double fps = 10) {
   std::vector<FeatureSpec> features(2);
   features[0].key = "observation.state";
   features[0].dtype = "float32";
@@ -44,7 +44,7 @@ void write_dataset(const std::filesystem::path& root, const std::vector<int64_t>
     features.push_back(cam);
   }
   lerobot::LeRobotWriterOptions options;
-  options.fps = 10;
+  options.fps = fps;
   auto writer = lerobot::LeRobotDatasetWriter::create(root, features, options);
   for (size_t e = 0; e < lengths.size(); ++e) {
     for (int64_t f = 0; f < lengths[e]; ++f) {
@@ -79,6 +79,7 @@ class PipelineDatasetTest : public testing::FluxvlaTest {
     dir_ = new testing::TempDir();
     write_dataset(dir_->path() / "a", {5, 8, 6}, "pick cube ");
     write_dataset(dir_->path() / "b", {4, 4}, "open drawer ", /*camera=*/false);
+    write_dataset(dir_->path() / "c", {3}, "open drawer ", /*camera=*/false, /*fps=*/20);
   }
   static void TearDownTestSuite() {
     delete dir_;
@@ -259,10 +260,42 @@ TEST_F(PipelineDatasetTest, BalancedSamplingFollowsTheWeights) {
   }
   EXPECT_NEAR(from_a / 4000.0, 0.75, 0.03);
   EXPECT_EQ(seen_b.size(), 8u);  // every sample of the small dataset is used
-  EXPECT_EQ(balanced->locate(1, 17), balanced->locate(1, 17));
-  std::vector<std::pair<size_t, int64_t>> e0, e1;
-  for (int64_t i = 0; i < 50; ++i) e0.push_back(balanced->locate(0, i)), e1.push_back(balanced->locate(1, i));
+  // The plan is a function of (seed, epoch): an independently built pipeline draws the same one,
+  // a different seed does not, and each epoch is reshuffled.
+  const DataPipeline again = pipeline(yaml);
+  const DataPipeline reseeded = pipeline(yaml.substr(0, yaml.find("  datasets:")) + "  seed: 12345\n" +
+                                         yaml.substr(yaml.find("  datasets:")));
+  auto* balanced_again = dynamic_cast<BalancedDatasets*>(again.source.get());
+  auto* balanced_reseeded = dynamic_cast<BalancedDatasets*>(reseeded.source.get());
+  ASSERT_NE(balanced_again, nullptr);
+  ASSERT_NE(balanced_reseeded, nullptr);
+  std::vector<std::pair<size_t, int64_t>> e0, e1, e0_again, e0_reseeded;
+  for (int64_t i = 0; i < 4000; ++i) {
+    e0.push_back(balanced->locate(0, i));
+    e1.push_back(balanced->locate(1, i));
+    e0_again.push_back(balanced_again->locate(0, i));
+    e0_reseeded.push_back(balanced_reseeded->locate(0, i));
+  }
+  EXPECT_EQ(e0, e0_again);
+  EXPECT_NE(e0, e0_reseeded);
   EXPECT_NE(e0, e1);  // reshuffled per epoch
+  // Asking for epoch 1 in between does not disturb epoch 0 (the plan cache is keyed by epoch).
+  EXPECT_EQ(balanced->locate(0, 1234), e0[1234]);
+}
+
+// Both combinators serve one fps (windows and chunk timing use it): children recorded at other
+// rates are refused, naming the child.
+TEST_F(PipelineDatasetTest, CombinatorsRefuseChildrenWithDifferentFps) {
+  for (const char* type : {"ConcatDatasets", "BalancedDatasets"}) {
+    SCOPED_TRACE(type);
+    const std::string yaml = std::string("dataset:\n  type: ") + type +
+                             "\n  datasets:\n"
+                             "    - {type: LeRobotDataset, root: " +
+                             root("b") + "}\n    - {type: LeRobotDataset, root: " + root("c") + "}\n" +
+                             kCollator;
+    FLUXVLA_EXPECT_THROW_WITH(pipeline(yaml), ConfigError,
+                              "datasets[1]: fps 20 differs from datasets[0]'s 10");
+  }
 }
 
 const char* kTransforms = R"(transforms:

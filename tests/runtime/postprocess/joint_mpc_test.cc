@@ -14,13 +14,11 @@ using testing::build;
 using testing::limit_ratio;
 using testing::random_reference;
 using testing::test_repeat;
-using testing::test_seed;
 
 class JointMpcTest : public fluxvla::testing::FluxvlaTest {};
 
 TEST_F(JointMpcTest, RandomReferencesNeverViolateLimitsAndKeepLayout) {
-  const uint64_t seed = test_seed(31);
-  SCOPED_TRACE("seed " + std::to_string(seed) + " (FLUXVLA_TEST_SEED to reproduce)");
+  FLUXVLA_TEST_SEED_SCOPE(seed, 31);
   Rng rng(seed);
   for (int c = 0; c < test_repeat(12); ++c) {
     const int64_t H = rng.uniform_int(5, 60), D = rng.uniform_int(2, 8);
@@ -84,7 +82,8 @@ TEST_F(JointMpcTest, SettleModeComesCloserToRestThanTracking) {
 }
 
 TEST_F(JointMpcTest, SerialAndParallelGiveIdenticalResults) {
-  Rng rng(5);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 5);
+  Rng rng(seed);
   const Trajectory ref = random_reference(&rng, 50, 12, 0, 1.0 / 30);
   Trajectory serial, parallel;
   build("{type: JointMpc, num_threads: 1}", 50, 12)->process(ref, &serial);
@@ -140,14 +139,26 @@ TEST_F(JointMpcTest, UnreachableTerminalViabilityIsRelaxedAndReported) {
 }
 
 TEST_F(JointMpcTest, PeriodChangeRebuildsTheSolver) {
-  Rng rng(9);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 9);
+  Rng rng(seed);
   auto pp = build("{type: JointMpc, period_s: 0.05}", 20, 2);
   Trajectory out;
   const Trajectory a = random_reference(&rng, 20, 2, 0, 0.05, 0.1);
   const Trajectory b = random_reference(&rng, 20, 2, 0, 0.02, 0.1);
   EXPECT_TRUE(pp->process(a, &out).ok());
   EXPECT_TRUE(pp->process(b, &out).ok());
+  EXPECT_DOUBLE_EQ(out.period_s, 0.02);
   EXPECT_LE(limit_ratio(out, 0, 5, 20, 20), 1 + 1e-6);
+  // The second chunk was solved with a 0.02 s solver: bit-identical to a processor that only ever
+  // saw that period, and different from what the 0.05 s solver gives on the same positions.
+  Trajectory fresh_out, stale_out;
+  EXPECT_TRUE(build("{type: JointMpc, period_s: 0.02}", 20, 2)->process(b, &fresh_out).ok());
+  EXPECT_EQ(out.positions, fresh_out.positions);
+  EXPECT_EQ(out.velocities, fresh_out.velocities);
+  Trajectory b_at_old_period = b;
+  b_at_old_period.period_s = 0.05;
+  build("{type: JointMpc, period_s: 0.05}", 20, 2)->process(b_at_old_period, &stale_out);
+  EXPECT_NE(out.positions, stale_out.positions);
 }
 
 }  // namespace

@@ -245,6 +245,22 @@ void LeRobotSource::collect_metadata_statistics(
 
 // ---- ConcatDatasets ----------------------------------------------------------------------------
 
+namespace {
+
+// Both combinators report one fps for all their samples (windows and chunk timing use it), so
+// children recorded at different rates are a configuration error, not something to average.
+void require_same_fps(const std::vector<std::unique_ptr<SampleSource>>& children) {
+  const double fps0 = children.front()->fps();
+  for (size_t i = 1; i < children.size(); ++i) {
+    if (children[i]->fps() != fps0) {
+      throw ConfigError(
+          fmt::format("datasets[{}]: fps {} differs from datasets[0]'s {}", i, children[i]->fps(), fps0));
+    }
+  }
+}
+
+}  // namespace
+
 ConcatDatasets::ConcatDatasets(Options options, const BuildContext& ctx) {
   if (options.datasets.empty()) throw ConfigError("datasets: at least one dataset is required");
   offsets_.push_back(0);
@@ -252,13 +268,7 @@ ConcatDatasets::ConcatDatasets(Options options, const BuildContext& ctx) {
     children_.push_back(ctx.registry.build(child));
     offsets_.push_back(offsets_.back() + children_.back()->size());
   }
-  const double fps0 = children_.front()->fps();
-  for (size_t i = 1; i < children_.size(); ++i) {
-    if (children_[i]->fps() != fps0) {
-      throw ConfigError(
-          fmt::format("datasets[{}]: fps {} differs from datasets[0]'s {}", i, children_[i]->fps(), fps0));
-    }
-  }
+  require_same_fps(children_);
 }
 
 Sample ConcatDatasets::get(const SampleRequest& request) {
@@ -319,6 +329,7 @@ BalancedDatasets::BalancedDatasets(Options options, const BuildContext& ctx) : o
     children_.push_back(ctx.registry.build(child));
     total += children_.back()->size();
   }
+  require_same_fps(children_);
   if (options_.weights.empty()) options_.weights.assign(children_.size(), 1.0);
   epoch_length_ = options_.epoch_length > 0 ? options_.epoch_length : total;
 }
