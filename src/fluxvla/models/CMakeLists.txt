@@ -4,6 +4,7 @@
 # blocks are grouped into few units; headers stay one concept each.
 fluxvla_add_library(models
   SOURCES
+    action_expert.cc
     blocks_transformer.cc
     blocks_vision.cc
     encoders.cc

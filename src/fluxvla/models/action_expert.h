@@ -70,6 +70,16 @@ class ExpertLayerImpl : public torch::nn::Module {
 };
 TORCH_MODULE(ExpertLayer);
 
+// The suffix's attention inputs for one prefix: the block mask [B, S, P + S] bool and the rotary
+// positions [B, S] int64 (they depend on the prefix padding and the block layout only, not on the
+// suffix values). Built once per prefix by suffix_attention() and reused by every decode_suffix()
+// call against that prefix's cache (every denoising step).
+struct SuffixAttention {
+  torch::Tensor mask;
+  torch::Tensor positions;
+  int64_t prefix_length = 0;  // P
+};
+
 class MixtureTransformerImpl : public torch::nn::Module {
  public:
   // Throws InvalidArgument when a size is not positive.
@@ -78,9 +88,17 @@ class MixtureTransformerImpl : public torch::nn::Module {
   // prefix [B, P, D_vlm] (already embedded: vlm->embed() for language), prefix_valid [B, P] bool.
   // Returns the per-layer keys / values of the prefix (KVCache, append mode while filling).
   KVCache encode_prefix(const torch::Tensor& prefix, const torch::Tensor& prefix_valid);
-  // suffix [B, S, D_exp]; cond [B, S, C] (adaptive expert) or undefined; suffix_block_starts [S]
-  // (see the file comment); `cache` from encode_prefix (used read-only). Returns the expert's
-  // final hidden states [B, S, D_exp].
+  // prefix_valid [B, P] bool; suffix_block_starts [S] int64 (see the file comment; a block must
+  // open at 0). Throws InvalidArgument otherwise.
+  SuffixAttention suffix_attention(const torch::Tensor& prefix_valid,
+                                   const torch::Tensor& suffix_block_starts) const;
+  // suffix [B, S, D_exp]; cond [B, S, C] (adaptive expert) or undefined; `attention` from
+  // suffix_attention() for this prefix; `cache` from encode_prefix (used read-only; its mode is
+  // restored on return). Returns the expert's final hidden states [B, S, D_exp]. Throws
+  // InvalidArgument when the suffix, attention and cache do not fit together.
+  torch::Tensor decode_suffix(const torch::Tensor& suffix, const torch::Tensor& cond,
+                              const SuffixAttention& attention, KVCache& cache);
+  // The same, building the attention inputs for this one call.
   torch::Tensor decode_suffix(const torch::Tensor& suffix, const torch::Tensor& cond,
                               const torch::Tensor& prefix_valid, const torch::Tensor& suffix_block_starts,
                               KVCache& cache);
@@ -96,9 +114,6 @@ class MixtureTransformerImpl : public torch::nn::Module {
   AdaptiveNorm expert_adaptive_norm{nullptr};
 
  private:
-  torch::Tensor suffix_mask(const torch::Tensor& prefix_valid, const torch::Tensor& suffix_block_starts,
-                            int64_t suffix_length) const;
-  torch::Tensor suffix_positions(const torch::Tensor& prefix_valid, int64_t suffix_length) const;
   torch::Tensor final_norm(const torch::Tensor& x, const torch::Tensor& cond);
 
   DecoderModelOptions vlm_options_;

@@ -125,6 +125,7 @@ ForwardOutput flow_matching_loss(const torch::Tensor& v, const FlowTrainingSampl
 torch::Tensor flow_sample_actions(const VelocityFn& velocity, int64_t b, int64_t h, int64_t d,
                                   int64_t default_steps, FlowConvention convention,
                                   const PredictOptions& options, std::string_view model) {
+  options.validate(model);
   const bool guidance =
       options.rtc_mode == RtcMode::kGuidanceDirect || options.rtc_mode == RtcMode::kGuidanceVjp;
   const bool prefix = options.rtc_mode == RtcMode::kPrefix && options.prefix_length > 0;

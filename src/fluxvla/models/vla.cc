@@ -2,6 +2,7 @@
 
 #include <dlfcn.h>
 
+#include <cmath>
 #include <set>
 
 #include <fmt/format.h>
@@ -26,6 +27,20 @@ const torch::Tensor& Batch::at(const std::string& key) const {
         fmt::format("batch has no tensor '{}'{} (tensors: {})", key, did_you_mean(key, names), join(names)));
   }
   return it->second;
+}
+
+void PredictOptions::validate(std::string_view model) const {
+  if (denoising_steps < 0) {
+    throw InvalidArgument(fmt::format("{}: denoising_steps = {}: must be >= 0 (0 = the model's default)",
+                                      model, denoising_steps));
+  }
+  if (prefix_length < 0) {
+    throw InvalidArgument(fmt::format("{}: prefix_length = {}: must be >= 0", model, prefix_length));
+  }
+  if (!(max_guidance_weight > 0) || !std::isfinite(max_guidance_weight)) {
+    throw InvalidArgument(
+        fmt::format("{}: max_guidance_weight = {}: must be finite and > 0", model, max_guidance_weight));
+  }
 }
 
 Batch batch_from_sample(const Sample& sample) {

@@ -46,17 +46,45 @@ struct Batch {
 // Zero-copy for arrays (the tensors keep the Sample's bytes alive); string lists copied.
 Batch batch_from_sample(const Sample& batch);
 
-enum class RtcMode { kNone, kPrefix, kGuidanceDirect, kGuidanceVjp };
+// How predict_action uses the previous chunk (Real-Time Chunking, DESIGN.md section 8).
+enum class RtcMode {
+  kNone,            // ignore prefix_actions: an independent chunk
+  kPrefix,          // inpainting: positions < prefix_length are fixed to prefix_actions (flow
+                    // families: held at the clean time through every step; autoregressive:
+                    // the first prefix_length * D_a tokens are forced)
+  kGuidanceDirect,  // test-time guidance toward prefix_actions, error fed back directly
+  kGuidanceVjp,     // test-time guidance through the denoiser's vector-Jacobian product (pi0 RTC)
+};
+// Per-position guidance weights over the chunk (flow_matching.h guidance_weights): 1 on the
+// prefix, then decaying to 0 at 2 * prefix_length (exp: exp(-3 frac); linear: 1 - frac; ones:
+// 1 up to there), 0 after. zeros: no guidance at all (equals kNone; a control for studies).
 enum class GuidanceSchedule { kExp, kLinear, kOnes, kZeros };
 
+// Inference-time options of predict_action. Families honour what applies to them:
+// MlpPolicy (deterministic regression) ignores every field; AutoregressivePolicy uses rtc_mode
+// none / prefix and refuses the guidance modes; the flow families (FlowMatchingPolicy, Pi0Policy)
+// use all of them. validate() is called by every family that reads the options.
 struct PredictOptions {
-  int64_t denoising_steps = 0;  // 0: the model's default
+  // Euler steps of the flow sampler; 0 = the model's configured num_steps. >= 0.
+  int64_t denoising_steps = 0;
+  // Seed of the initial noise of the flow sampler: the same seed, batch and options give the
+  // same chunk bit for bit (CPU). Any value.
   uint64_t noise_seed = 0;
   RtcMode rtc_mode = RtcMode::kNone;
-  torch::Tensor prefix_actions;  // [B, H, D_a] normalized, for RTC
+  // The previous chunk, aligned so that row i is the action planned for this chunk's step i,
+  // in the normalized (model) space: [B, H', D_a] float with H' >= prefix_length (kPrefix) or
+  // H' >= H (guidance modes, which weight every position). Undefined when rtc_mode is kNone.
+  torch::Tensor prefix_actions;
+  // d: how many leading positions of this chunk are already committed (the inference delay in
+  // control steps). >= 0; values above H are clamped to H; 0 with kPrefix = no inpainting.
   int64_t prefix_length = 0;
   GuidanceSchedule schedule = GuidanceSchedule::kExp;
+  // Upper clip of the guidance gain (1 - tau) / tau * ... at each step (pi0 RTC's beta). > 0.
   double max_guidance_weight = 5.0;
+
+  // Throws InvalidArgument naming `model` and the field for values outside the ranges above.
+  // (Shape checks of prefix_actions need the batch and happen where the chunk is sampled.)
+  void validate(std::string_view model) const;
 };
 
 struct ForwardOutput {

@@ -252,6 +252,7 @@ class AutoregressivePolicy final : public VLA {
   }
 
   torch::Tensor predict_action(const Batch& batch, const PredictOptions& options) override {
+    options.validate("AutoregressivePolicy");
     if (options.rtc_mode == RtcMode::kGuidanceDirect || options.rtc_mode == RtcMode::kGuidanceVjp) {
       throw InvalidArgument(
           "AutoregressivePolicy: RTC guidance needs a denoising model; this family supports rtc_mode none "
