@@ -3,7 +3,10 @@
 #include <unistd.h>
 
 #include <map>
+#include <memory>
+#include <optional>
 #include <sstream>
+#include <vector>
 
 #include <chrono>
 #include <cmath>
@@ -90,287 +93,405 @@ std::string format_duration(double s) {
 
 }  // namespace
 
-TrainResult run_training(const Registry& registry, const TrainRequest& request) {
-  ConfigLoadOptions load;
-  load.overrides = request.overrides;
-  const ConfigValue root = load_config(request.config_path, load);
-  Distributed dist(DistributedEnv::from_environment());
-  const bool lead = dist.rank() == 0;
+namespace {
 
+// ---- phase 1: the experiment's configuration, validated before anything is built -----------
+
+struct ExperimentConfig {
+  ConfigValue root;  // the merged config as loaded (overrides applied)
+  TrainOptions options;
+  ConfigValue optimizer, scheduler, model;  // resolved component blocks
+  const ConfigValue* data = nullptr;        // root's `data` section
+};
+
+void parse_experiment(const Registry& registry, const TrainRequest& request, ExperimentConfig* cfg) {
   ParseContext ctx{&registry};
-  const ConfigValue* train_section = root.find("train");
-  const ConfigValue* model_section = root.find("model");
-  const ConfigValue* data_section = root.find("data");
-  for (const auto& [name, section] : {std::pair{"train", train_section}, std::pair{"model", model_section},
-                                      std::pair{"data", data_section}}) {
+  const ConfigValue* train_section = cfg->root.find("train");
+  const ConfigValue* model_section = cfg->root.find("model");
+  cfg->data = cfg->root.find("data");
+  for (const auto& [name, section] :
+       {std::pair{"train", train_section}, std::pair{"model", model_section}, std::pair{"data", cfg->data}}) {
     if (section == nullptr) throw ConfigError(fmt::format("{}: no `{}` section", request.config_path, name));
   }
-  TrainOptions options = parse_options<TrainOptions>(*train_section, "train", ctx);
-  const ConfigValue optimizer_cfg =
-      registry.resolve(Optimizer::kRegistryCategory, options.optimizer, "train.optimizer");
-  const ConfigValue scheduler_cfg =
-      registry.resolve(Scheduler::kRegistryCategory, options.scheduler, "train.scheduler");
-  const ConfigValue model_cfg = registry.resolve(models::VLA::kRegistryCategory, *model_section, "model");
+  cfg->options = parse_options<TrainOptions>(*train_section, "train", ctx);
+  cfg->optimizer = registry.resolve(Optimizer::kRegistryCategory, cfg->options.optimizer, "train.optimizer");
+  cfg->scheduler = registry.resolve(Scheduler::kRegistryCategory, cfg->options.scheduler, "train.scheduler");
+  cfg->model = registry.resolve(models::VLA::kRegistryCategory, *model_section, "model");
+}
 
-  // Run directory.
-  fs::path run_dir;
+// ---- phase 2: the run directory and what it resumes from ----------------------------------
+
+fs::path run_directory(const ConfigValue& root, const TrainRequest& request) {
+  if (request.resume_dir) return *request.resume_dir;
+  if (request.run_dir) return *request.run_dir;
+  const ConfigValue* run = root.find("run");
+  const ConfigValue* name = run ? run->find("name") : nullptr;
+  const ConfigValue* dir = run ? run->find("root") : nullptr;
+  if (name == nullptr || !name->is_string()) throw ConfigError("run.name: required (or pass --run-dir)");
+  return fs::path(dir && dir->is_string() ? dir->as_string() : "runs") / name->as_string();
+}
+
+// The checkpoint to resume from (--resume), or none for a fresh run; refuses to overwrite a run.
+std::optional<fs::path> checkpoint_to_resume(const TrainRequest& request, const fs::path& run_dir,
+                                             const CheckpointStore& checkpoints) {
   if (request.resume_dir) {
-    run_dir = *request.resume_dir;
-  } else if (request.run_dir) {
-    run_dir = *request.run_dir;
-  } else {
-    const ConfigValue* run = root.find("run");
-    const ConfigValue* name = run ? run->find("name") : nullptr;
-    const ConfigValue* dir = run ? run->find("root") : nullptr;
-    if (name == nullptr || !name->is_string()) throw ConfigError("run.name: required (or pass --run-dir)");
-    run_dir = fs::path(dir && dir->is_string() ? dir->as_string() : "runs") / name->as_string();
-  }
-  CheckpointStore checkpoints(run_dir / "checkpoints", options.checkpoint.keep_last);
-  std::optional<fs::path> resume_from;
-  if (request.resume_dir) {
-    resume_from = checkpoints.latest();
-    if (!resume_from) {
+    std::optional<fs::path> latest = checkpoints.latest();
+    if (!latest) {
       throw InvalidArgument(fmt::format("--resume {}: the run has no complete checkpoint", run_dir.string()));
     }
-  } else if (checkpoints.latest()) {
+    return latest;
+  }
+  if (checkpoints.latest()) {
     throw InvalidArgument(
         fmt::format("{}: a run exists here; continue it with --resume {} or choose another run.name",
                     run_dir.string(), run_dir.string()));
   }
+  return std::nullopt;
+}
 
-  const bool openblas = models::set_compute_threads(static_cast<int>(options.threads.intra_op));
-  torch::manual_seed(options.seed);
+// ---- phase 4: one optimizer step ------------------------------------------------------------
 
-  // Data (this rank's shard), statistics, model dimensions from a first batch.
-  const data::DataPipeline pipeline = data::build_data_pipeline(registry, *data_section, "data");
-  const data::Tokenizer* tokenizer = pipeline.transforms->tokenizer();
-  std::unique_ptr<data::DataLoader> loader = pipeline.make_loader(dist.rank(), dist.world_size());
-  const models::ModelEnv env =
-      models::model_env_from_batch(loader->next(), tokenizer != nullptr ? tokenizer->vocab_size() : 0);
+struct StepOutcome {
+  double loss = 0;  // mean over the micro-batches
+  double lr = 0;
+  double grad_norm = 0;  // before clipping; 0 when clipping is off
+  double data_wait_s = 0, forward_s = 0, backward_s = 0, optimizer_s = 0, step_s = 0;
+  std::map<std::string, double> metrics;  // the model's, averaged over micro-batches
+};
 
-  std::shared_ptr<models::VLA> model = registry.build<models::VLA>(model_cfg, "model", env);
-  model->train();
-  dist.broadcast_parameters(*model);
-  const std::unique_ptr<Optimizer> optimizer_factory =
-      registry.build<Optimizer>(optimizer_cfg, "train.optimizer");
-  const std::unique_ptr<Scheduler> scheduler =
-      registry.build<Scheduler>(scheduler_cfg, "train.scheduler", options.max_steps);
-  const std::vector<models::ParameterGroup> groups =
-      model->parameter_groups(optimizer_factory->weight_decay());
-  std::unique_ptr<torch::optim::Optimizer> optimizer = optimizer_factory->make(groups);
-  std::vector<torch::Tensor> trainable;
-  std::vector<std::string> trainable_names;
-  for (const auto& g : groups) {
-    trainable.insert(trainable.end(), g.params.begin(), g.params.end());
-    trainable_names.insert(trainable_names.end(), g.names.begin(), g.names.end());
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+// Step metrics summed over a log window, averaged over steps and ranks when logged.
+class LogWindow {
+ public:
+  void add(const StepOutcome& s) {
+    sums_["loss"] += s.loss;
+    sums_["grad_norm"] += s.grad_norm;
+    sums_["time/forward_s"] += s.forward_s;
+    sums_["time/backward_s"] += s.backward_s;
+    sums_["time/optimizer_s"] += s.optimizer_s;
+    for (const auto& [name, value] : s.metrics) sums_[name] += value;
+    wait_s_ += s.data_wait_s;
+    time_s_ += s.step_s;
+    last_lr_ = s.lr;
+    ++steps_;
   }
-  if (trainable.empty()) throw ConfigError("model: no trainable parameters (everything frozen?)");
-
-  TrainerState state;
-  if (resume_from) {
-    const fs::path ck = *resume_from;
-    models::load_weights(*model, ck / "model.safetensors");
-    torch::load(*optimizer, (ck / "optimizer.pt").string());
-    state = TrainerState::from_json(nlohmann::json::parse(io::read_whole_file(ck / "trainer_state.json")),
-                                    (ck / "trainer_state.json").string());
-    if (lead)
-      log_info("resuming {} at step {} (epoch {}, batch {})", ck.string(), state.step, state.loader.epoch,
-               state.loader.batch);
+  const std::map<std::string, double>& sums() const { return sums_; }
+  // This rank's per-step means, in sums() order.
+  std::vector<double> means() const {
+    std::vector<double> out;
+    for (const auto& [name, value] : sums_) out.push_back(value / static_cast<double>(steps_));
+    return out;
   }
-  loader->set_state(state.loader);
+  double mean_step_s() const { return time_s_ / static_cast<double>(steps_); }
+  double mean_wait_s() const { return wait_s_ / static_cast<double>(steps_); }
+  double wait_fraction() const { return wait_s_ / time_s_; }
+  double last_lr() const { return last_lr_; }
+  void clear() { *this = LogWindow(); }
 
-  // What the run saves first: the configs, statistics and model dimensions.
-  ConfigValue resolved = root;
-  resolved.set("data", pipeline.resolved);
-  resolved.set("model", model_cfg);
-  ConfigValue train_resolved = dump_options(options);
-  train_resolved.set("optimizer", optimizer_cfg);
-  train_resolved.set("scheduler", scheduler_cfg);
-  resolved.set("train", train_resolved);
-  // The thread policy as it took effect (train.threads holds the request).
-  resolved.set(
-      "runtime_threads",
-      ConfigValue::map({{"torch_intra_op", ConfigValue::integer(torch::get_num_threads())},
-                        {"openblas_limited", ConfigValue::boolean(openblas)},
-                        {"loader_workers", ConfigValue::integer(pipeline.options.loader.num_workers)},
-                        {"world_size", ConfigValue::integer(dist.world_size())}}));
-  if (lead) {
-    fs::create_directories(run_dir);
-    if (!resume_from)
-      io::write_file_atomically(run_dir / "config.yaml", io::read_whole_file(request.config_path));
-    io::write_file_atomically(run_dir / "config.resolved.yaml", to_yaml(resolved));
-    pipeline.stats->save(run_dir / "stats.json");
-    io::write_file_atomically(run_dir / "model_env.json", env.to_json().dump(2) + "\n");
+ private:
+  std::map<std::string, double> sums_;
+  int64_t steps_ = 0;
+  double wait_s_ = 0, time_s_ = 0, last_lr_ = 0;
+};
+
+// One run from setup to artifact. Construction is the setup (config, run directory, data,
+// model, optimizer, restored state, the run's first files); run() trains and finishes.
+class TrainingRun {
+ public:
+  TrainingRun(const Registry& registry, const TrainRequest& request)
+      : registry_(registry),
+        request_(request),
+        cfg_{load_experiment(request)},
+        dist_(DistributedEnv::from_environment()),
+        lead_(dist_.rank() == 0) {
+    parse_experiment(registry_, request_, &cfg_);
+    run_dir_ = run_directory(cfg_.root, request_);
+    checkpoints_.emplace(run_dir_ / "checkpoints", options().checkpoint.keep_last);
+    resume_from_ = checkpoint_to_resume(request_, run_dir_, *checkpoints_);
+    openblas_limited_ = models::set_compute_threads(static_cast<int>(options().threads.intra_op));
+    torch::manual_seed(options().seed);
+    build_data();
+    build_model_and_optimizer();
+    restore();
+    write_run_files();
   }
-  std::unique_ptr<MetricsLog> metrics =
-      lead ? std::make_unique<MetricsLog>(run_dir, options.tensorboard) : nullptr;
 
-  const bool terminal = request.progress && lead && ::isatty(STDERR_FILENO) != 0;
-  const auto t_start = std::chrono::steady_clock::now();
-  const int64_t first_step = state.step;
-  double last_loss = 0;
-  // Accumulated over the log window, averaged over ranks when logged.
-  std::map<std::string, double> window;
-  int64_t window_steps = 0;
-  double window_wait = 0, window_time = 0;
-
-  auto save_checkpoint = [&](int64_t step) {
-    dist.barrier();
-    if (lead) {
-      const fs::path staging = checkpoints.begin(step);
-      try {
-        models::save_safetensors(*model, staging / "model.safetensors");
-        torch::save(*optimizer, (staging / "optimizer.pt").string());
-        TrainerState s{step, loader->state()};
-        io::write_file_atomically(staging / "trainer_state.json", s.to_json().dump(2) + "\n");
-        checkpoints.commit(staging);
-      } catch (...) {
-        checkpoints.abort(staging);
-        throw;
+  TrainResult run() {
+    const auto t_start = std::chrono::steady_clock::now();
+    const int64_t first_step = state_.step;
+    double last_loss = 0;
+    LogWindow window;
+    for (int64_t step = state_.step; step < options().max_steps; ++step) {
+      const StepOutcome outcome = train_step(step);
+      last_loss = outcome.loss;
+      window.add(outcome);
+      const int64_t done = step + 1;
+      if (done % options().log_every_steps == 0 || done == options().max_steps) {
+        log_window(window, done, first_step, t_start);
+        window.clear();
+      }
+      if (options().checkpoint.every_steps > 0 && done % options().checkpoint.every_steps == 0 &&
+          done != options().max_steps) {
+        save_checkpoint(done);
       }
     }
-    dist.barrier();
-  };
+    return finish(first_step, last_loss);
+  }
 
-  for (int64_t step = state.step; step < options.max_steps; ++step) {
+ private:
+  static ExperimentConfig load_experiment(const TrainRequest& request) {
+    ConfigLoadOptions load;
+    load.overrides = request.overrides;
+    ExperimentConfig cfg;
+    cfg.root = load_config(request.config_path, load);
+    return cfg;
+  }
+  const TrainOptions& options() const { return cfg_.options; }
+
+  // This rank's shard of the data, its statistics, and the model dimensions of a first batch.
+  void build_data() {
+    pipeline_ = data::build_data_pipeline(registry_, *cfg_.data, "data");
+    const data::Tokenizer* tokenizer = pipeline_.transforms->tokenizer();
+    loader_ = pipeline_.make_loader(dist_.rank(), dist_.world_size());
+    env_ = models::model_env_from_batch(loader_->next(), tokenizer != nullptr ? tokenizer->vocab_size() : 0);
+  }
+
+  void build_model_and_optimizer() {
+    model_ = registry_.build<models::VLA>(cfg_.model, "model", env_);
+    model_->train();
+    dist_.broadcast_parameters(*model_);
+    optimizer_factory_ = registry_.build<Optimizer>(cfg_.optimizer, "train.optimizer");
+    scheduler_ = registry_.build<Scheduler>(cfg_.scheduler, "train.scheduler", options().max_steps);
+    const std::vector<models::ParameterGroup> groups =
+        model_->parameter_groups(optimizer_factory_->weight_decay());
+    optimizer_ = optimizer_factory_->make(groups);
+    for (const auto& g : groups) {
+      trainable_.insert(trainable_.end(), g.params.begin(), g.params.end());
+      trainable_names_.insert(trainable_names_.end(), g.names.begin(), g.names.end());
+    }
+    if (trainable_.empty()) throw ConfigError("model: no trainable parameters (everything frozen?)");
+  }
+
+  // Weights, optimizer state, step and data position of the checkpoint being resumed.
+  void restore() {
+    if (resume_from_) {
+      const fs::path ck = *resume_from_;
+      models::load_weights(*model_, ck / "model.safetensors");
+      torch::load(*optimizer_, (ck / "optimizer.pt").string());
+      state_ = TrainerState::from_json(nlohmann::json::parse(io::read_whole_file(ck / "trainer_state.json")),
+                                       (ck / "trainer_state.json").string());
+      if (lead_) {
+        log_info("resuming {} at step {} (epoch {}, batch {})", ck.string(), state_.step, state_.loader.epoch,
+                 state_.loader.batch);
+      }
+    }
+    loader_->set_state(state_.loader);
+  }
+
+  // What the run saves first: the configs, statistics and model dimensions (rank 0).
+  void write_run_files() {
+    ConfigValue resolved = cfg_.root;
+    resolved.set("data", pipeline_.resolved);
+    resolved.set("model", cfg_.model);
+    ConfigValue train_resolved = dump_options(options());
+    train_resolved.set("optimizer", cfg_.optimizer);
+    train_resolved.set("scheduler", cfg_.scheduler);
+    resolved.set("train", train_resolved);
+    // The thread policy as it took effect (train.threads holds the request).
+    resolved.set(
+        "runtime_threads",
+        ConfigValue::map({{"torch_intra_op", ConfigValue::integer(torch::get_num_threads())},
+                          {"openblas_limited", ConfigValue::boolean(openblas_limited_)},
+                          {"loader_workers", ConfigValue::integer(pipeline_.options.loader.num_workers)},
+                          {"world_size", ConfigValue::integer(dist_.world_size())}}));
+    if (!lead_) return;
+    fs::create_directories(run_dir_);
+    if (!resume_from_)
+      io::write_file_atomically(run_dir_ / "config.yaml", io::read_whole_file(request_.config_path));
+    io::write_file_atomically(run_dir_ / "config.resolved.yaml", to_yaml(resolved));
+    pipeline_.stats->save(run_dir_ / "stats.json");
+    io::write_file_atomically(run_dir_ / "model_env.json", env_.to_json().dump(2) + "\n");
+    metrics_ = std::make_unique<MetricsLog>(run_dir_, options().tensorboard);
+  }
+
+  // Forward / backward over the micro-batches, gradient averaging across ranks, the non-finite
+  // check, clipping and the optimizer step.
+  StepOutcome train_step(int64_t step) {
     const auto t0 = std::chrono::steady_clock::now();
-    torch::manual_seed(step_seed(options.seed, step, dist.rank()));
-    const double lr = optimizer_factory->base_lr() * scheduler->factor(step);
-    set_learning_rate(*optimizer, lr);
-    optimizer->zero_grad();
-    double wait = 0, loss_sum = 0, forward_s = 0, backward_s = 0;
-    std::map<std::string, double> step_metrics;
-    auto since = [](std::chrono::steady_clock::time_point t) {
-      return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-    };
-    for (int64_t micro = 0; micro < options.grad_accumulation_steps; ++micro) {
-      const Sample batch = loader->next();
-      wait += loader->last_wait_s();
+    StepOutcome out;
+    torch::manual_seed(step_seed(options().seed, step, dist_.rank()));
+    out.lr = optimizer_factory_->base_lr() * scheduler_->factor(step);
+    set_learning_rate(*optimizer_, out.lr);
+    optimizer_->zero_grad();
+    const auto micro_batches = static_cast<double>(options().grad_accumulation_steps);
+    double loss_sum = 0;
+    for (int64_t micro = 0; micro < options().grad_accumulation_steps; ++micro) {
+      const Sample batch = loader_->next();
+      out.data_wait_s += loader_->last_wait_s();
       auto tf = std::chrono::steady_clock::now();
-      const models::ForwardOutput out = model->forward(models::batch_from_sample(batch));
-      const torch::Tensor loss = out.loss / static_cast<double>(options.grad_accumulation_steps);
-      forward_s += since(tf);
+      const models::ForwardOutput forward = model_->forward(models::batch_from_sample(batch));
+      const torch::Tensor loss = forward.loss / micro_batches;
+      out.forward_s += seconds_since(tf);
       tf = std::chrono::steady_clock::now();
       loss.backward();
-      backward_s += since(tf);
-      loss_sum += out.loss.item<double>();
-      for (const auto& [name, value] : out.metrics)
-        step_metrics[name] += value / static_cast<double>(options.grad_accumulation_steps);
+      out.backward_s += seconds_since(tf);
+      loss_sum += forward.loss.item<double>();
+      for (const auto& [name, value] : forward.metrics) out.metrics[name] += value / micro_batches;
     }
-    const double step_loss = loss_sum / static_cast<double>(options.grad_accumulation_steps);
-    dist.average_gradients(trainable);
-    // Non-finite detection: every rank checks, all stop together, naming the first parameter.
-    // One synchronizing check over all gradients (a NaN or inf anywhere makes the sum non-finite);
-    // only then the per-parameter search that names the culprit.
+    out.loss = loss_sum / micro_batches;
+    dist_.average_gradients(trainable_);
+    stop_on_non_finite(step, out.loss);
+    if (options().grad_clip_norm > 0) {
+      out.grad_norm = torch::nn::utils::clip_grad_norm_(trainable_, options().grad_clip_norm);
+    }
+    const auto t_opt = std::chrono::steady_clock::now();
+    optimizer_->step();
+    out.optimizer_s = seconds_since(t_opt);
+    out.step_s = seconds_since(t0);
+    return out;
+  }
+
+  // Every rank checks, all stop together, naming the first bad parameter. One synchronizing
+  // check over all gradients (a NaN or inf anywhere makes the sum non-finite); only then the
+  // per-parameter search that names the culprit.
+  void stop_on_non_finite(int64_t step, double step_loss) {
     std::string bad = std::isfinite(step_loss) ? "" : "the loss";
     bool grads_suspect = false;
     if (bad.empty()) {
       std::vector<torch::Tensor> sums;
-      sums.reserve(trainable.size());
-      for (const auto& p : trainable) {
+      sums.reserve(trainable_.size());
+      for (const auto& p : trainable_) {
         if (p.grad().defined()) sums.push_back(p.grad().abs().sum().to(torch::kFloat64));
       }
       grads_suspect = !sums.empty() && !std::isfinite(torch::stack(sums).sum().item<double>());
     }
     if (grads_suspect) {
-      for (size_t i = 0; i < trainable.size(); ++i) {
-        if (trainable[i].grad().defined() && !torch::isfinite(trainable[i].grad()).all().item<bool>()) {
-          bad = "the gradient of parameter '" + trainable_names[i] + "'";
+      for (size_t i = 0; i < trainable_.size(); ++i) {
+        if (trainable_[i].grad().defined() && !torch::isfinite(trainable_[i].grad()).all().item<bool>()) {
+          bad = "the gradient of parameter '" + trainable_names_[i] + "'";
           break;
         }
       }
     }
-    if (dist.any(!bad.empty())) {
+    if (dist_.any(!bad.empty())) {
       throw Error(fmt::format(
           "step {}: non-finite value in {} (rank {}; loss {}). Lower the learning rate, check the "
           "data statistics, or enable gradient clipping.",
-          step, bad.empty() ? "another rank's gradients" : bad, dist.rank(), step_loss));
-    }
-    double grad_norm = 0;
-    if (options.grad_clip_norm > 0) {
-      grad_norm = torch::nn::utils::clip_grad_norm_(trainable, options.grad_clip_norm);
-    }
-    const auto t_opt = std::chrono::steady_clock::now();
-    optimizer->step();
-    const double optimizer_s = since(t_opt);
-    last_loss = step_loss;
-
-    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    window["loss"] += step_loss;
-    window["grad_norm"] += grad_norm;
-    window["time/forward_s"] += forward_s;
-    window["time/backward_s"] += backward_s;
-    window["time/optimizer_s"] += optimizer_s;
-    for (const auto& [name, value] : step_metrics) window[name] += value;
-    window_wait += wait;
-    window_time += dt;
-    ++window_steps;
-    const int64_t done = step + 1;
-    if (done % options.log_every_steps == 0 || done == options.max_steps) {
-      // Replica check: every rank's parameter checksum against the mean (0 when in sync).
-      double checksum = 0;
-      {
-        torch::NoGradGuard no_grad;
-        for (const auto& p : model->parameters()) checksum += p.to(torch::kFloat64).sum().item<double>();
-      }
-      std::vector<double> values;
-      for (const auto& [name, value] : window) values.push_back(value / static_cast<double>(window_steps));
-      values.push_back(checksum);
-      values = dist.mean(values);
-      const double replica_divergence = dist.active() ? dist.max(std::abs(checksum - values.back())) : 0.0;
-      values.pop_back();
-      const double mean_loss =
-          window.count("loss")
-              ? values[static_cast<size_t>(std::distance(window.begin(), window.find("loss")))]
-              : 0.0;
-      std::vector<std::pair<std::string, double>> row;
-      size_t k = 0;
-      for (const auto& [name, _] : window) row.emplace_back(name, values[k++]);
-      const double step_time = window_time / static_cast<double>(window_steps);
-      const double samples = static_cast<double>(pipeline.options.loader.batch_size *
-                                                 options.grad_accumulation_steps * dist.world_size());
-      row.emplace_back("lr", lr);
-      row.emplace_back("step_time_s", step_time);
-      row.emplace_back("data_wait_s", window_wait / static_cast<double>(window_steps));
-      row.emplace_back("samples_per_s", samples / step_time);
-      row.emplace_back("epoch", static_cast<double>(loader->state().epoch));
-      if (dist.active()) row.emplace_back("replica_divergence", replica_divergence);
-      if (lead) {
-        metrics->log(done, row);
-        const double elapsed =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-        const double eta =
-            elapsed / static_cast<double>(done - first_step) * static_cast<double>(options.max_steps - done);
-        const std::string line =
-            fmt::format("step {}/{} loss {:.5f} lr {:.2e} {:.0f} samples/s data wait {:.0f}% ETA {}", done,
-                        options.max_steps, mean_loss, lr, samples / step_time,
-                        100.0 * window_wait / window_time, format_duration(eta));
-        if (terminal) {
-          std::fprintf(stderr, "\r%s   ", line.c_str());
-          if (done == options.max_steps) std::fprintf(stderr, "\n");
-        } else if (request.progress) {
-          std::fprintf(stderr, "%s\n", line.c_str());
-        }
-      }
-      window.clear();
-      window_steps = 0;
-      window_wait = window_time = 0;
-    }
-    if (options.checkpoint.every_steps > 0 && done % options.checkpoint.every_steps == 0 &&
-        done != options.max_steps) {
-      save_checkpoint(done);
+          step, bad.empty() ? "another rank's gradients" : bad, dist_.rank(), step_loss));
     }
   }
-  if (first_step < options.max_steps || !checkpoints.latest()) save_checkpoint(options.max_steps);
 
-  TrainResult result;
-  result.run_dir = run_dir;
-  result.steps = options.max_steps;
-  result.last_loss = last_loss;
-  result.eval_after_train = options.eval_after_train;
-  if (lead) result.artifact_dir = export_artifact(run_dir);
-  dist.barrier();
-  return result;
+  // Averages the window over ranks, checks the replicas agree, writes metrics.jsonl / TensorBoard
+  // and the progress line (rank 0).
+  void log_window(const LogWindow& window, int64_t done, int64_t first_step,
+                  std::chrono::steady_clock::time_point t_start) {
+    // Replica check: every rank's parameter checksum against the mean (0 when in sync).
+    double checksum = 0;
+    {
+      torch::NoGradGuard no_grad;
+      for (const auto& p : model_->parameters()) checksum += p.to(torch::kFloat64).sum().item<double>();
+    }
+    std::vector<double> values = window.means();
+    values.push_back(checksum);
+    values = dist_.mean(values);
+    const double replica_divergence = dist_.active() ? dist_.max(std::abs(checksum - values.back())) : 0.0;
+    values.pop_back();
+    std::vector<std::pair<std::string, double>> row;
+    double mean_loss = 0;
+    size_t k = 0;
+    for (const auto& [name, _] : window.sums()) {
+      if (name == "loss") mean_loss = values[k];
+      row.emplace_back(name, values[k++]);
+    }
+    const double step_time = window.mean_step_s();
+    const double samples = static_cast<double>(pipeline_.options.loader.batch_size *
+                                               options().grad_accumulation_steps * dist_.world_size());
+    row.emplace_back("lr", window.last_lr());
+    row.emplace_back("step_time_s", step_time);
+    row.emplace_back("data_wait_s", window.mean_wait_s());
+    row.emplace_back("samples_per_s", samples / step_time);
+    row.emplace_back("epoch", static_cast<double>(loader_->state().epoch));
+    if (dist_.active()) row.emplace_back("replica_divergence", replica_divergence);
+    if (!lead_) return;
+    metrics_->log(done, row);
+    const double elapsed = seconds_since(t_start);
+    const double eta =
+        elapsed / static_cast<double>(done - first_step) * static_cast<double>(options().max_steps - done);
+    const std::string line =
+        fmt::format("step {}/{} loss {:.5f} lr {:.2e} {:.0f} samples/s data wait {:.0f}% ETA {}", done,
+                    options().max_steps, mean_loss, window.last_lr(), samples / step_time,
+                    100.0 * window.wait_fraction(), format_duration(eta));
+    const bool terminal = request_.progress && ::isatty(STDERR_FILENO) != 0;
+    if (terminal) {
+      std::fprintf(stderr, "\r%s   ", line.c_str());
+      if (done == options().max_steps) std::fprintf(stderr, "\n");
+    } else if (request_.progress) {
+      std::fprintf(stderr, "%s\n", line.c_str());
+    }
+  }
+
+  // Atomic (staging directory, commit) on rank 0, between barriers so no rank runs ahead.
+  void save_checkpoint(int64_t step) {
+    dist_.barrier();
+    if (lead_) {
+      const fs::path staging = checkpoints_->begin(step);
+      try {
+        models::save_safetensors(*model_, staging / "model.safetensors");
+        torch::save(*optimizer_, (staging / "optimizer.pt").string());
+        TrainerState s{step, loader_->state()};
+        io::write_file_atomically(staging / "trainer_state.json", s.to_json().dump(2) + "\n");
+        checkpoints_->commit(staging);
+      } catch (...) {
+        checkpoints_->abort(staging);
+        throw;
+      }
+    }
+    dist_.barrier();
+  }
+
+  // The final checkpoint (unless a resumed run had nothing left to do) and the artifact.
+  TrainResult finish(int64_t first_step, double last_loss) {
+    if (first_step < options().max_steps || !checkpoints_->latest()) save_checkpoint(options().max_steps);
+    TrainResult result;
+    result.run_dir = run_dir_;
+    result.steps = options().max_steps;
+    result.last_loss = last_loss;
+    result.eval_after_train = options().eval_after_train;
+    if (lead_) result.artifact_dir = export_artifact(run_dir_);
+    dist_.barrier();
+    return result;
+  }
+
+  const Registry& registry_;
+  const TrainRequest& request_;
+  ExperimentConfig cfg_;
+  Distributed dist_;
+  const bool lead_;
+  fs::path run_dir_;
+  std::optional<CheckpointStore> checkpoints_;
+  std::optional<fs::path> resume_from_;
+  bool openblas_limited_ = false;
+  data::DataPipeline pipeline_;
+  std::unique_ptr<data::DataLoader> loader_;
+  models::ModelEnv env_;
+  std::shared_ptr<models::VLA> model_;
+  std::unique_ptr<Optimizer> optimizer_factory_;
+  std::unique_ptr<Scheduler> scheduler_;
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
+  std::vector<torch::Tensor> trainable_;
+  std::vector<std::string> trainable_names_;
+  TrainerState state_;
+  std::unique_ptr<MetricsLog> metrics_;  // rank 0 only
+};
+
+}  // namespace
+
+TrainResult run_training(const Registry& registry, const TrainRequest& request) {
+  TrainingRun run(registry, request);
+  return run.run();
 }
 
 }  // namespace fluxvla::train
