@@ -8,7 +8,8 @@ add_executable(fluxvla
   commands_io_parquet.cc
   commands_postprocess.cc
   commands_registry.cc
-  modules.cc)
+  modules.cc
+  svg_plot.cc)
 target_link_libraries(fluxvla PRIVATE fluxvla::core fluxvla::io fluxvla::data fluxvla::runtime CLI11::CLI11)
 target_include_directories(fluxvla PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 fluxvla_project_target(fluxvla)

@@ -11,7 +11,6 @@
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "commands.h"
 #include "fluxvla/core/config_io.h"
@@ -20,9 +19,12 @@
 #include "fluxvla/core/registry.h"
 #include "fluxvla/core/rng.h"
 #include "fluxvla/core/timing.h"
+#include "fluxvla/io/atomic_file_writer.h"
 #include "fluxvla/runtime/postprocess/jerk_profile.h"
+#include "fluxvla/runtime/postprocess/jointwise_post_processor.h"
 #include "fluxvla/runtime/postprocess/post_processor.h"
 #include "modules.h"
+#include "svg_plot.h"
 
 namespace fluxvla::app {
 namespace {
@@ -43,16 +45,9 @@ ordered_json read_json_file(const std::string& path) {
   }
 }
 
+// Results are written atomically (temporary name, fsync, rename): a killed run leaves the old file.
 void write_text_file(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    if (!out) throw IoError(fmt::format("cannot write '{}'", tmp));
-    out << text;
-    if (!out) throw IoError(fmt::format("writing '{}' failed", tmp));
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0)
-    throw IoError(fmt::format("cannot rename '{}' to '{}'", tmp, path));
+  io::write_file_atomically(path, text);
 }
 
 std::vector<double> matrix_from_json(const ordered_json& m, const std::string& what, int64_t* rows,
@@ -209,132 +204,6 @@ ordered_json latency_json(const LatencyRecorder& rec) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// SVG plot
-
-struct Series {
-  std::vector<double> t, y;
-  std::string color;
-  std::string dash;  // "" solid
-  double width = 1.6;
-  std::string label;
-};
-
-std::string svg_escape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '<')
-      o += "&lt;";
-    else if (c == '>')
-      o += "&gt;";
-    else if (c == '&')
-      o += "&amp;";
-    else
-      o += c;
-  }
-  return o;
-}
-
-std::string svg_plot(const std::string& title, const std::vector<std::string>& panel_titles,
-                     const std::vector<std::vector<Series>>& panels, const std::vector<double>& limits,
-                     double boundary_t, const std::string& footer) {
-  const double W = 1100, panel_h = 210, left = 80, right = 200, top = 50, gap = 40;
-  const double H = top + panels.size() * (panel_h + gap) + 30;
-  std::ostringstream o;
-  o << fmt::format(
-      "<svg xmlns='http://www.w3.org/2000/svg' width='{}' height='{}' font-family='sans-serif'>\n", W, H);
-  o << fmt::format("<rect width='{}' height='{}' fill='white'/>\n", W, H);
-  o << fmt::format("<text x='{}' y='28' font-size='18' font-weight='bold'>{}</text>\n", left,
-                   svg_escape(title));
-  for (size_t p = 0; p < panels.size(); ++p) {
-    const double y0 = top + p * (panel_h + gap), x0 = left, pw = W - left - right;
-    double tmin = 1e300, tmax = -1e300, ymin = 1e300, ymax = -1e300;
-    for (const auto& s : panels[p]) {
-      for (size_t i = 0; i < s.t.size(); ++i) {
-        if (!std::isfinite(s.y[i])) continue;
-        tmin = std::min(tmin, s.t[i]);
-        tmax = std::max(tmax, s.t[i]);
-        ymin = std::min(ymin, s.y[i]);
-        ymax = std::max(ymax, s.y[i]);
-      }
-    }
-    if (p < limits.size() && limits[p] > 0) {
-      // Keep the limits in view, and keep a wild reference from squashing the processed curves.
-      ymin = std::clamp(std::min(ymin, -limits[p] * 1.05), -limits[p] * 2.5, 0.0);
-      ymax = std::clamp(std::max(ymax, limits[p] * 1.05), 0.0, limits[p] * 2.5);
-    }
-    if (!(ymax > ymin)) {
-      ymax = ymin + 1;
-    }
-    const double pad = 0.05 * (ymax - ymin);
-    ymin -= pad;
-    ymax += pad;
-    auto X = [&](double t) { return x0 + (t - tmin) / (tmax - tmin) * pw; };
-    auto Y = [&](double y) { return y0 + panel_h - (y - ymin) / (ymax - ymin) * panel_h; };
-    o << fmt::format("<rect x='{}' y='{}' width='{}' height='{}' fill='#fafafa' stroke='#888'/>\n", x0, y0,
-                     pw, panel_h);
-    o << fmt::format("<clipPath id='panel{}'><rect x='{}' y='{}' width='{}' height='{}'/></clipPath>\n", p,
-                     x0, y0, pw, panel_h);
-    o << fmt::format("<text x='{}' y='{}' font-size='14' font-weight='bold'>{}</text>\n", x0, y0 - 8,
-                     svg_escape(panel_titles[p]));
-    for (int k = 0; k <= 4; ++k) {  // y grid
-      const double v = ymin + (ymax - ymin) * k / 4.0, y = Y(v);
-      o << fmt::format("<line x1='{}' x2='{}' y1='{:.1f}' y2='{:.1f}' stroke='#ddd'/>\n", x0, x0 + pw, y, y);
-      o << fmt::format("<text x='{}' y='{:.1f}' font-size='11' text-anchor='end'>{:.3g}</text>\n", x0 - 6,
-                       y + 4, v);
-    }
-    for (int k = 0; k <= 6; ++k) {  // t grid
-      const double v = tmin + (tmax - tmin) * k / 6.0, x = X(v);
-      o << fmt::format("<line x1='{:.1f}' x2='{:.1f}' y1='{}' y2='{}' stroke='#eee'/>\n", x, x, y0,
-                       y0 + panel_h);
-      o << fmt::format("<text x='{:.1f}' y='{}' font-size='11' text-anchor='middle'>{:.2f} s</text>\n", x,
-                       y0 + panel_h + 14, v);
-    }
-    if (p < limits.size() && limits[p] > 0) {
-      for (double l : {limits[p], -limits[p]}) {
-        o << fmt::format(
-            "<line x1='{}' x2='{}' y1='{:.1f}' y2='{:.1f}' stroke='#d62728' stroke-dasharray='2,3'/>\n", x0,
-            x0 + pw, Y(l), Y(l));
-      }
-      o << fmt::format("<text x='{}' y='{:.1f}' font-size='11' fill='#d62728'>limit ±{:.3g}</text>\n",
-                       x0 + pw + 6, Y(limits[p]) + 4, limits[p]);
-    }
-    if (std::isfinite(boundary_t)) {
-      o << fmt::format(
-          "<line x1='{:.1f}' x2='{:.1f}' y1='{}' y2='{}' stroke='black' stroke-dasharray='1,3' "
-          "stroke-width='1.5'/>\n",
-          X(boundary_t), X(boundary_t), y0, y0 + panel_h);
-      if (p == 0) {
-        o << fmt::format("<text x='{:.1f}' y='{}' font-size='11'>stitch boundary</text>\n", X(boundary_t) + 4,
-                         y0 + 12);
-      }
-    }
-    double ly = y0 + 24;
-    for (const auto& s : panels[p]) {
-      std::string pts;
-      for (size_t i = 0; i < s.t.size(); ++i) {
-        if (!std::isfinite(s.y[i])) continue;
-        pts += fmt::format("{:.2f},{:.2f} ", X(s.t[i]), Y(s.y[i]));
-      }
-      o << fmt::format(
-          "<polyline clip-path='url(#panel{})' fill='none' stroke='{}' stroke-width='{}' {} points='{}'/>\n",
-          p, s.color, s.width, s.dash.empty() ? "" : "stroke-dasharray='" + s.dash + "'", pts);
-      if (!s.label.empty()) {
-        o << fmt::format("<line x1='{}' x2='{}' y1='{}' y2='{}' stroke='{}' stroke-width='{}' {}/>\n",
-                         x0 + pw + 8, x0 + pw + 34, ly, ly, s.color, s.width,
-                         s.dash.empty() ? "" : "stroke-dasharray='" + s.dash + "'");
-        o << fmt::format("<text x='{}' y='{}' font-size='11'>{}</text>\n", x0 + pw + 38, ly + 4,
-                         svg_escape(s.label));
-        ly += 16;
-      }
-    }
-  }
-  o << fmt::format("<text x='{}' y='{}' font-size='11' fill='#555'>{}</text>\n", left, H - 10,
-                   svg_escape(footer));
-  o << "</svg>\n";
-  return o.str();
-}
-
-// ---------------------------------------------------------------------------------------------
 
 struct RunArgs {
   std::string config, input, output;
@@ -417,6 +286,24 @@ void cmd_profile(const ProfileArgs& a) {
   write_text_file(a.output, out.dump(1) + "\n");
 }
 
+// {max_velocity, max_acceleration, max_jerk} of a joint-wise processor whose joints share one
+// set of limits (throws otherwise: the reference solvers are run with one set).
+ordered_json uniform_limits_json(const PostProcessor& processor, const std::string& type) {
+  const auto* jointwise = dynamic_cast<const postprocess::JointwisePostProcessor*>(&processor);
+  if (jointwise == nullptr || jointwise->limits().empty())
+    throw Error(fmt::format("postprocess bench: {} is not a joint-wise processor", type));
+  const postprocess::KinematicLimits& l = jointwise->limits().front();
+  for (const auto& other : jointwise->limits()) {
+    if (other.max_velocity != l.max_velocity || other.max_acceleration != l.max_acceleration ||
+        other.max_jerk != l.max_jerk) {
+      throw Error(
+          fmt::format("postprocess bench: {} has per-joint limits; the comparison needs one set", type));
+    }
+  }
+  return {
+      {"max_velocity", l.max_velocity}, {"max_acceleration", l.max_acceleration}, {"max_jerk", l.max_jerk}};
+}
+
 void cmd_bench(const BenchArgs& a) {
   SyntheticStream stream;
   stream.init();
@@ -434,14 +321,21 @@ void cmd_bench(const BenchArgs& a) {
                        {"warmup_calls", a.warmup},
                        {"threads", a.threads},
                        {"mode", "tracking"},
-                       {"stitch_steps", 0},
-                       {"limits", {{"max_velocity", 5.0}, {"max_acceleration", 20.0}, {"max_jerk", 20.0}}}};
+                       {"stitch_steps", 0}};
   ordered_json problems = ordered_json::array();
   for (const std::string type : {"JointMpc", "JerkLimitedFilter"}) {
     ConfigValue block =
         parse_yaml(fmt::format("{{type: {}, mode: tracking, num_threads: {}{}}}", type, a.threads,
                                type == "JointMpc" ? fmt::format(", period_s: {}", stream.period_s) : ""));
     auto processor = build_processor(block, "postprocess", layout, nullptr);
+    // The limits the processors actually enforce (their defaults), recorded for the reference
+    // solvers of bench/postprocess_compare.py; both backends and every joint must agree.
+    const ordered_json limits = uniform_limits_json(*processor, type);
+    if (!result["setting"].contains("limits")) result["setting"]["limits"] = limits;
+    if (result["setting"]["limits"] != limits) {
+      throw Error(fmt::format("postprocess bench: {} enforces limits {} but the other backend {}", type,
+                              limits.dump(), result["setting"]["limits"].dump()));
+    }
     LatencyRecorder rec;
     rec.reserve(total);
     Trajectory out = Trajectory::zeros(layout.horizon, layout.action_dim, 0, stream.period_s, true);
@@ -479,8 +373,6 @@ void cmd_bench(const BenchArgs& a) {
     result[type == "JointMpc" ? "ours_mpc" : "ours_filter"] = r;
     std::fprintf(stderr, "%s: %s\n", type.c_str(), rec.summary().to_string().c_str());
   }
-  result["original_reported"] = {
-      {"mpc_osqp_ms", 4.90}, {"ruckig_ms", 1.17}, {"cpu", "Intel Xeon Platinum 8336C"}};
   write_text_file(a.output, result.dump(1) + "\n");
   if (!a.dump_problems.empty()) {
     ordered_json dump;
