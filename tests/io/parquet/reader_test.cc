@@ -1,6 +1,7 @@
 #include "fluxvla/io/parquet/reader.h"
 
 #include <fstream>
+#include <type_traits>
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/rng.h"
@@ -12,7 +13,9 @@ namespace {
 
 class ParquetReaderTest : public testing::FluxvlaTest {
  protected:
-  // A small file with every column kind, several pages and two row groups, as bytes.
+  // A small file with every column kind, several pages and two row groups, as bytes. Every value
+  // depends on its row group (see the *_at helpers), so a wrong row-group order or a repeated
+  // row group reads as different data.
   std::string valid_file() {
     const auto path = dir_.path() / "valid.parquet";
     std::vector<ColumnSpec> specs = {{"v", ColumnSpec::Kind::kList, DType::kFloat32, 4},
@@ -22,24 +25,68 @@ class ParquetReaderTest : public testing::FluxvlaTest {
     WriterOptions options;
     options.data_page_size = 256;
     ParquetWriter writer(path.string(), specs, options);
-    for (int g = 0; g < 2; ++g) {
+    for (int g = 0; g < kGroups; ++g) {
       std::vector<ColumnInput> in(4);
-      std::vector<float> v(40 * 4);
-      std::vector<int64_t> idx(40);
-      for (int r = 0; r < 40; ++r) {
-        for (int k = 0; k < 4; ++k) v[r * 4 + k] = static_cast<float>(r * k);
-        idx[r] = r % 5;
-        in[2].strings.push_back("task " + std::to_string(r % 3));
-        in[3].strings.push_back(std::string(5, static_cast<char>(r)));
-        in[3].paths.push_back("p" + std::to_string(r));
+      std::vector<float> v(kRowsPerGroup * 4);
+      std::vector<int64_t> idx(kRowsPerGroup);
+      for (int r = 0; r < kRowsPerGroup; ++r) {
+        for (int k = 0; k < 4; ++k) v[r * 4 + k] = v_at(g, r, k);
+        idx[r] = i_at(g, r);
+        in[2].strings.push_back(s_at(g, r));
+        in[3].strings.push_back(img_bytes_at(g, r));
+        in[3].paths.push_back(img_path_at(g, r));
       }
-      in[0].values = Array::from_vector(v, {40, 4});
-      in[1].values = Array::from_vector(idx, {40});
+      in[0].values = Array::from_vector(v, {kRowsPerGroup, 4});
+      in[1].values = Array::from_vector(idx, {kRowsPerGroup});
       writer.write_row_group(in);
     }
     writer.close();
     std::ifstream f(path, std::ios::binary);
     return std::string(std::istreambuf_iterator<char>(f), {});
+  }
+  static constexpr int kGroups = 2;
+  static constexpr int kRowsPerGroup = 40;
+  static float v_at(int g, int r, int k) { return static_cast<float>(1000 * g + r * k); }
+  static int64_t i_at(int g, int r) { return 100 * g + r % 5; }
+  static std::string s_at(int g, int r) {
+    return "group " + std::to_string(g) + " task " + std::to_string(r % 3);
+  }
+  static std::string img_bytes_at(int g, int r) { return std::string(5, static_cast<char>(r + 64 * g)); }
+  static std::string img_path_at(int g, int r) { return "g" + std::to_string(g) + "/p" + std::to_string(r); }
+
+  // Expects `read` (rows of the row groups `groups`, concatenated in that order) to hold exactly the
+  // values valid_file() wrote into those row groups.
+  static void expect_rows_of(const ParquetReader& reader, const std::vector<int>& groups) {
+    SCOPED_TRACE(::testing::PrintToString(groups));
+    const int64_t rows = kRowsPerGroup * static_cast<int64_t>(groups.size());
+    const ColumnData v = reader.read_column("v", groups);
+    const ColumnData i = reader.read_column("i", groups);
+    const ColumnData s = reader.read_column("s", groups);
+    const ColumnData img = reader.read_column("img.bytes", groups);
+    const ColumnData img_path = reader.read_column("img.path", groups);
+    ASSERT_EQ(v.num_rows, rows);
+    const Array values = v.fixed_shape_values();
+    ASSERT_EQ(values.shape(), (Shape{rows, 4}));
+    ASSERT_EQ(i.num_rows, rows);
+    const std::vector<std::string> strings = s.strings(), images = img.strings(), paths = img_path.strings();
+    ASSERT_EQ(strings.size(), static_cast<size_t>(rows));
+    ASSERT_EQ(images.size(), static_cast<size_t>(rows));
+    ASSERT_EQ(paths.size(), static_cast<size_t>(rows));
+    const auto v_span = values.span<float>();
+    const auto i_span = i.values.span<int64_t>();
+    for (size_t p = 0; p < groups.size(); ++p) {
+      const int g = groups[p];
+      for (int r = 0; r < kRowsPerGroup; ++r) {
+        const size_t row = p * kRowsPerGroup + r;
+        for (int k = 0; k < 4; ++k) {
+          ASSERT_EQ(v_span[row * 4 + k], v_at(g, r, k)) << "v row " << row << " (row group " << g << ")";
+        }
+        ASSERT_EQ(i_span[row], i_at(g, r)) << "i row " << row << " (row group " << g << ")";
+        ASSERT_EQ(strings[row], s_at(g, r)) << "s row " << row;
+        ASSERT_EQ(images[row], img_bytes_at(g, r)) << "img.bytes row " << row;
+        ASSERT_EQ(paths[row], img_path_at(g, r)) << "img.path row " << row;
+      }
+    }
   }
 
   std::string write_bytes(const std::string& name, const std::string& bytes) {
@@ -81,13 +128,15 @@ TEST_F(ParquetReaderTest, EveryTruncationFailsCleanly) {
 }
 
 TEST_F(ParquetReaderTest, RandomCorruptionNeverCrashes) {
-  // Flipping bytes anywhere must give either the (possibly different) data or a fluxvla::Error:
-  // never a crash or an out-of-bounds read (run under scripts/test --sanitize to check the latter).
-  const uint64_t seed = 4242;
+  // Flipping bytes anywhere must give either the (possibly different) data or a fluxvla::Error
+  // naming the file: never a crash, another exception or an out-of-bounds read (run under
+  // scripts/test --sanitize to check the latter). Both outcomes must occur.
+  FLUXVLA_TEST_SEED_SCOPE(seed, 4242);
   Rng rng(seed);
   const std::string bytes = valid_file();
-  int errors = 0;
-  for (int trial = 0; trial < 400; ++trial) {
+  const int trials = testing::test_repeat(400);
+  int errors = 0, reads = 0;
+  for (int trial = 0; trial < trials; ++trial) {
     std::string corrupt = bytes;
     const int flips = static_cast<int>(rng.uniform_int(1, 4));
     for (int f = 0; f < flips; ++f) {
@@ -96,11 +145,15 @@ TEST_F(ParquetReaderTest, RandomCorruptionNeverCrashes) {
     const std::string path = write_bytes("corrupt.parquet", corrupt);
     try {
       read_everything(path);
-    } catch (const Error&) {
+      ++reads;
+    } catch (const Error& e) {
       ++errors;
+      EXPECT_NE(std::string(e.what()).find("corrupt.parquet"), std::string::npos)
+          << "trial " << trial << ": the error does not name the file: " << e.what();
     }
   }
-  EXPECT_GT(errors, 50) << "seed " << seed << ": corruption should usually be detected";
+  EXPECT_GT(errors, trials / 8) << "corruption should usually be detected";
+  EXPECT_GT(reads, 0) << "no corrupted file read: the flips never hit bytes a reader may accept";
 }
 
 TEST_F(ParquetReaderTest, ErrorsNameFileColumnAndPage) {
@@ -133,12 +186,20 @@ TEST_F(ParquetReaderTest, ColumnLookupSuggestsNames) {
 TEST_F(ParquetReaderTest, RowGroupSelection) {
   const std::string path = write_bytes("ok.parquet", valid_file());
   const auto reader = ParquetReader::open(path);
-  const ColumnData second = reader->read_column("v", {1});
-  EXPECT_EQ(second.num_rows, 40);
-  const ColumnData both = reader->read_column("v", {1, 0});
-  EXPECT_EQ(both.num_rows, 80);
-  EXPECT_EQ(both.fixed_shape_values().shape(), (Shape{80, 4}));
+  ASSERT_EQ(reader->num_row_groups(), kGroups);
+  expect_rows_of(*reader, {0, 1});
+  // No selection: every row group, in file order.
+  EXPECT_TRUE(reader->read_column("v").fixed_shape_values().equals(
+      reader->read_column("v", {0, 1}).fixed_shape_values()));
+  expect_rows_of(*reader, {0});
+  expect_rows_of(*reader, {1});
+  expect_rows_of(*reader, {1, 0});  // the caller's order, not the file's
+  expect_rows_of(*reader, {1, 1});  // a row group named twice is read twice
 }
+
+// The reader owns a file descriptor: a copy would close it twice.
+static_assert(!std::is_copy_constructible_v<ParquetReader> && !std::is_copy_assignable_v<ParquetReader>);
+static_assert(!std::is_move_constructible_v<ParquetReader> && !std::is_move_assignable_v<ParquetReader>);
 
 }  // namespace
 }  // namespace fluxvla::io::parquet

@@ -234,6 +234,24 @@ std::optional<Array> mask_if_needed(const std::vector<uint8_t>& valid) {
   return std::nullopt;
 }
 
+// Offset of a column chunk's first page: its dictionary page when one is recorded before the
+// data pages (writers that have none store no offset, or 0), else its first data page.
+int64_t chunk_start(const ColumnMetaData& meta) {
+  int64_t start = meta.data_page_offset;
+  if (meta.dictionary_page_offset && *meta.dictionary_page_offset > 0 &&
+      *meta.dictionary_page_offset < start) {
+    start = *meta.dictionary_page_offset;
+  }
+  return start;
+}
+
+// One page of a column chunk: its parsed header and its (still compressed) body.
+struct Page {
+  PageHeader header;
+  const uint8_t* body = nullptr;
+  size_t body_size = 0;
+};
+
 }  // namespace
 
 struct ParquetReader::RawColumn {
@@ -393,11 +411,7 @@ std::string ParquetReader::chunk_context(int row_group, int leaf) const {
 ParquetReader::ChunkPages ParquetReader::inspect_pages(int row_group, int leaf) const {
   statistics(row_group, leaf);  // validates indices
   const ColumnMetaData& meta = *metadata_.row_groups[row_group].columns[leaf].meta_data;
-  int64_t start = meta.data_page_offset;
-  if (meta.dictionary_page_offset && *meta.dictionary_page_offset > 0 &&
-      *meta.dictionary_page_offset < start) {
-    start = *meta.dictionary_page_offset;
-  }
+  const int64_t start = chunk_start(meta);
   const std::string context = chunk_context(row_group, leaf);
   ChunkPages out;
   if (meta.num_values == 0) return out;  // empty chunks may hold no decodable page
@@ -420,8 +434,172 @@ ParquetReader::ChunkPages ParquetReader::inspect_pages(int row_group, int leaf) 
   return out;
 }
 
+// Decodes the pages of one column chunk, in file order, into a RawColumn. It holds what the pages
+// of a chunk share: the dictionary (a dictionary page precedes the data pages that index it), one
+// decompression buffer reused across pages, and the count of levels read so far against the
+// chunk's num_values (which ends the page loop).
+class ParquetReader::PageDecoder {
+ public:
+  PageDecoder(const LeafColumn& leaf, Codec codec, int64_t expected_levels, RawColumn* raw)
+      : leaf_(leaf), codec_(codec), expected_levels_(expected_levels), raw_(raw) {}
+
+  bool done() const { return levels_read_ >= expected_levels_; }
+  int64_t levels_read() const { return levels_read_; }
+
+  // Parses the page header at *pos and bounds the page's body by what is left of the chunk;
+  // advances *pos past the body.
+  Page next_page(const std::vector<uint8_t>& chunk, size_t* pos, const std::string& context) const {
+    if (*pos >= chunk.size()) {
+      throw FormatError(
+          fmt::format("{}: chunk ended after {} of {} values", context, levels_read_, expected_levels_));
+    }
+    size_t header_size = 0;
+    Page page;
+    page.header = parse_page_header(chunk.data() + *pos, chunk.size() - *pos, context, &header_size);
+    *pos += header_size;
+    const PageHeader& h = page.header;
+    if (static_cast<size_t>(h.compressed_page_size) > chunk.size() - *pos) {
+      throw FormatError(fmt::format("{}: page size {} exceeds the {} bytes left in the chunk", context,
+                                    h.compressed_page_size, chunk.size() - *pos));
+    }
+    page.body = chunk.data() + *pos;
+    page.body_size = static_cast<size_t>(h.compressed_page_size);
+    *pos += page.body_size;
+    // Bound the uncompressed size: no page is more than 1 GiB, and hostile headers cannot make us
+    // allocate more.
+    if (h.uncompressed_page_size > (1 << 30)) {
+      throw FormatError(
+          fmt::format("{}: uncompressed page size {} is implausible", context, h.uncompressed_page_size));
+    }
+    return page;
+  }
+
+  void decode(const Page& page, const std::string& context) {
+    switch (page.header.type) {
+      case PageType::kDictionaryPage: decode_dictionary_page(page, context); break;
+      case PageType::kDataPage: decode_data_page_v1(page, context); break;
+      case PageType::kDataPageV2: decode_data_page_v2(page, context); break;
+      case PageType::kIndexPage: break;  // skipped
+    }
+  }
+
+ private:
+  void decode_dictionary_page(const Page& page, const std::string& context) {
+    const PageHeader& h = page.header;
+    if (!h.dictionary_page) throw FormatError(context + ": dictionary page without its header");
+    if (dict_.present) throw FormatError(context + ": second dictionary page in one chunk");
+    if (h.dictionary_page->num_values < 0) throw FormatError(context + ": negative dictionary size");
+    buffer_.resize(h.uncompressed_page_size);
+    decompress(codec_, page.body, page.body_size, buffer_.data(), buffer_.size(), context);
+    const Encoding e = h.dictionary_page->encoding;
+    if (e != Encoding::kPlain && e != Encoding::kPlainDictionary) {
+      throw FormatError(fmt::format("{}: dictionary encoding {} is not PLAIN", context, to_string(e)));
+    }
+    dict_.count = static_cast<size_t>(h.dictionary_page->num_values);
+    decode_values(Encoding::kPlain, buffer_.data(), buffer_.size(), dict_.count, leaf_, dict_, &dict_.fixed,
+                  &dict_.bytes, context);
+    dict_.present = true;
+  }
+
+  // v1: the whole page is compressed; levels (each with a 4-byte length) precede the values.
+  void decode_data_page_v1(const Page& page, const std::string& context) {
+    if (!page.header.data_page) throw FormatError(context + ": data page without its header");
+    const DataPageHeader& d = *page.header.data_page;
+    if (d.num_values < 0 || d.num_values > expected_levels_ - levels_read_) {
+      throw FormatError(fmt::format("{}: page holds {} values, only {} remain in the chunk", context,
+                                    d.num_values, expected_levels_ - levels_read_));
+    }
+    buffer_.resize(page.header.uncompressed_page_size);
+    decompress(codec_, page.body, page.body_size, buffer_.data(), buffer_.size(), context);
+    size_t p = 0;
+    const size_t n = static_cast<size_t>(d.num_values);
+    if (leaf_.max_rep > 0) {
+      p += decode_levels_v1(buffer_.data() + p, buffer_.size() - p, n, leaf_.max_rep,
+                            d.repetition_level_encoding, &raw_->rep, context + " repetition levels");
+    }
+    size_t non_null = n;
+    if (leaf_.max_def > 0) {
+      const size_t before = raw_->def.size();
+      p += decode_levels_v1(buffer_.data() + p, buffer_.size() - p, n, leaf_.max_def,
+                            d.definition_level_encoding, &raw_->def, context + " definition levels");
+      non_null = count_equal(raw_->def, before, leaf_.max_def);
+    }
+    decode_values(d.encoding, buffer_.data() + p, buffer_.size() - p, non_null, leaf_, dict_, &raw_->fixed,
+                  &raw_->bytes, context);
+    levels_read_ += d.num_values;
+    raw_->num_values += static_cast<int64_t>(non_null);
+  }
+
+  // v2: levels are stored uncompressed before the values, with their byte lengths in the header;
+  // only the values may be compressed.
+  void decode_data_page_v2(const Page& page, const std::string& context) {
+    if (!page.header.data_page_v2) throw FormatError(context + ": v2 data page without its header");
+    const DataPageHeaderV2& d = *page.header.data_page_v2;
+    if (d.num_values < 0 || d.num_values > expected_levels_ - levels_read_ || d.num_nulls < 0 ||
+        d.num_nulls > d.num_values) {
+      throw FormatError(fmt::format("{}: inconsistent v2 page counts (values {}, nulls {}, remaining {})",
+                                    context, d.num_values, d.num_nulls, expected_levels_ - levels_read_));
+    }
+    const int64_t levels_bytes =
+        static_cast<int64_t>(d.repetition_levels_byte_length) + d.definition_levels_byte_length;
+    if (d.repetition_levels_byte_length < 0 || d.definition_levels_byte_length < 0 ||
+        levels_bytes > static_cast<int64_t>(page.body_size) ||
+        levels_bytes > page.header.uncompressed_page_size) {
+      throw FormatError(context + ": level byte lengths exceed the page");
+    }
+    const size_t n = static_cast<size_t>(d.num_values);
+    if (leaf_.max_rep > 0) {
+      decode_levels_rle(page.body, d.repetition_levels_byte_length, n, leaf_.max_rep, &raw_->rep,
+                        context + " repetition levels");
+    }
+    size_t non_null = n;
+    if (leaf_.max_def > 0) {
+      const size_t before = raw_->def.size();
+      decode_levels_rle(page.body + d.repetition_levels_byte_length, d.definition_levels_byte_length, n,
+                        leaf_.max_def, &raw_->def, context + " definition levels");
+      non_null = count_equal(raw_->def, before, leaf_.max_def);
+    }
+    if (non_null != n - static_cast<size_t>(d.num_nulls)) {
+      throw FormatError(fmt::format("{}: header says {} nulls, definition levels say {}", context,
+                                    d.num_nulls, n - non_null));
+    }
+    const uint8_t* values = page.body + levels_bytes;
+    const size_t values_size = page.body_size - static_cast<size_t>(levels_bytes);
+    const size_t uncompressed_values = static_cast<size_t>(page.header.uncompressed_page_size - levels_bytes);
+    if (d.is_compressed && codec_ != Codec::kUncompressed) {
+      buffer_.resize(uncompressed_values);
+      decompress(codec_, values, values_size, buffer_.data(), buffer_.size(), context);
+      decode_values(d.encoding, buffer_.data(), buffer_.size(), non_null, leaf_, dict_, &raw_->fixed,
+                    &raw_->bytes, context);
+    } else {
+      decode_values(d.encoding, values, values_size, non_null, leaf_, dict_, &raw_->fixed, &raw_->bytes,
+                    context);
+    }
+    levels_read_ += d.num_values;
+    raw_->num_values += static_cast<int64_t>(non_null);
+  }
+
+  const LeafColumn& leaf_;
+  const Codec codec_;
+  const int64_t expected_levels_;
+  RawColumn* raw_;
+  Dictionary dict_;
+  std::vector<uint8_t> buffer_;  // decompressed page, reused across pages
+  int64_t levels_read_ = 0;
+};
+
+std::vector<uint8_t> ParquetReader::read_chunk_bytes(const ColumnMetaData& meta,
+                                                     const std::string& context) const {
+  const int64_t start = chunk_start(meta);
+  if (start < 4 || meta.total_compressed_size < 0 || meta.total_compressed_size > file_size_ - 8 - start) {
+    throw FormatError(
+        fmt::format("{}: chunk byte range [{}, {}) is outside the data area of the {}-byte file", context,
+                    start, start + meta.total_compressed_size, file_size_));
+  }
+  return read_range(start, meta.total_compressed_size, context);
+}
+
 void ParquetReader::read_chunk(int row_group, int leaf_index, RawColumn* raw) const {
-  const LeafColumn& leaf = schema_.leaves()[leaf_index];
   const ColumnMetaData& meta = *metadata_.row_groups[row_group].columns[leaf_index].meta_data;
   const std::string context = chunk_context(row_group, leaf_index);
   if (!codec_supported(meta.codec)) {
@@ -430,143 +608,15 @@ void ParquetReader::read_chunk(int row_group, int leaf_index, RawColumn* raw) co
                     context, to_string(meta.codec)));
   }
   if (meta.num_values == 0) return;  // empty chunk: nothing to decode (offsets may be 0)
-  int64_t start = meta.data_page_offset;
-  if (meta.dictionary_page_offset && *meta.dictionary_page_offset > 0 &&
-      *meta.dictionary_page_offset < start) {
-    start = *meta.dictionary_page_offset;
-  }
-  if (start < 4 || meta.total_compressed_size < 0 || meta.total_compressed_size > file_size_ - 8 - start) {
-    throw FormatError(
-        fmt::format("{}: chunk byte range [{}, {}) is outside the data area of the {}-byte file", context,
-                    start, start + meta.total_compressed_size, file_size_));
-  }
-  const std::vector<uint8_t> chunk = read_range(start, meta.total_compressed_size, context);
-  const int64_t expected_levels = meta.num_values;
-  if (expected_levels < 0) throw FormatError(fmt::format("{}: negative num_values", context));
-  Dictionary dict;
-  std::vector<uint8_t> page_buffer;
-  int64_t levels_read = 0;
+  const std::vector<uint8_t> chunk = read_chunk_bytes(meta, context);
+  if (meta.num_values < 0) throw FormatError(fmt::format("{}: negative num_values", context));
+  PageDecoder decoder(schema_.leaves()[leaf_index], meta.codec, meta.num_values, raw);
   size_t pos = 0;
-  for (int page = 0; levels_read < expected_levels; ++page) {
+  for (int page = 0; !decoder.done(); ++page) {
     const std::string page_context = fmt::format("{} page {}", context, page);
-    if (pos >= chunk.size()) {
-      throw FormatError(
-          fmt::format("{}: chunk ended after {} of {} values", page_context, levels_read, expected_levels));
-    }
-    size_t header_size = 0;
-    const PageHeader h =
-        parse_page_header(chunk.data() + pos, chunk.size() - pos, page_context, &header_size);
-    pos += header_size;
-    if (static_cast<size_t>(h.compressed_page_size) > chunk.size() - pos) {
-      throw FormatError(fmt::format("{}: page size {} exceeds the {} bytes left in the chunk", page_context,
-                                    h.compressed_page_size, chunk.size() - pos));
-    }
-    const uint8_t* body = chunk.data() + pos;
-    const size_t body_size = static_cast<size_t>(h.compressed_page_size);
-    pos += body_size;
-    // Bound the uncompressed size: no page is more than 1 GiB, and hostile headers cannot make us
-    // allocate more.
-    if (h.uncompressed_page_size > (1 << 30)) {
-      throw FormatError(fmt::format("{}: uncompressed page size {} is implausible", page_context,
-                                    h.uncompressed_page_size));
-    }
-    switch (h.type) {
-      case PageType::kDictionaryPage: {
-        if (!h.dictionary_page) throw FormatError(page_context + ": dictionary page without its header");
-        if (dict.present) throw FormatError(page_context + ": second dictionary page in one chunk");
-        if (h.dictionary_page->num_values < 0) throw FormatError(page_context + ": negative dictionary size");
-        page_buffer.resize(h.uncompressed_page_size);
-        decompress(meta.codec, body, body_size, page_buffer.data(), page_buffer.size(), page_context);
-        const Encoding e = h.dictionary_page->encoding;
-        if (e != Encoding::kPlain && e != Encoding::kPlainDictionary) {
-          throw FormatError(
-              fmt::format("{}: dictionary encoding {} is not PLAIN", page_context, to_string(e)));
-        }
-        dict.count = static_cast<size_t>(h.dictionary_page->num_values);
-        decode_values(Encoding::kPlain, page_buffer.data(), page_buffer.size(), dict.count, leaf, dict,
-                      &dict.fixed, &dict.bytes, page_context);
-        dict.present = true;
-        break;
-      }
-      case PageType::kDataPage: {
-        if (!h.data_page) throw FormatError(page_context + ": data page without its header");
-        const DataPageHeader& d = *h.data_page;
-        if (d.num_values < 0 || d.num_values > expected_levels - levels_read) {
-          throw FormatError(fmt::format("{}: page holds {} values, only {} remain in the chunk", page_context,
-                                        d.num_values, expected_levels - levels_read));
-        }
-        page_buffer.resize(h.uncompressed_page_size);
-        decompress(meta.codec, body, body_size, page_buffer.data(), page_buffer.size(), page_context);
-        size_t p = 0;
-        const size_t n = static_cast<size_t>(d.num_values);
-        if (leaf.max_rep > 0) {
-          p += decode_levels_v1(page_buffer.data() + p, page_buffer.size() - p, n, leaf.max_rep,
-                                d.repetition_level_encoding, &raw->rep, page_context + " repetition levels");
-        }
-        size_t non_null = n;
-        if (leaf.max_def > 0) {
-          const size_t before = raw->def.size();
-          p += decode_levels_v1(page_buffer.data() + p, page_buffer.size() - p, n, leaf.max_def,
-                                d.definition_level_encoding, &raw->def, page_context + " definition levels");
-          non_null = count_equal(raw->def, before, leaf.max_def);
-        }
-        decode_values(d.encoding, page_buffer.data() + p, page_buffer.size() - p, non_null, leaf, dict,
-                      &raw->fixed, &raw->bytes, page_context);
-        levels_read += d.num_values;
-        raw->num_values += static_cast<int64_t>(non_null);
-        break;
-      }
-      case PageType::kDataPageV2: {
-        if (!h.data_page_v2) throw FormatError(page_context + ": v2 data page without its header");
-        const DataPageHeaderV2& d = *h.data_page_v2;
-        if (d.num_values < 0 || d.num_values > expected_levels - levels_read || d.num_nulls < 0 ||
-            d.num_nulls > d.num_values) {
-          throw FormatError(fmt::format("{}: inconsistent v2 page counts (values {}, nulls {}, remaining {})",
-                                        page_context, d.num_values, d.num_nulls,
-                                        expected_levels - levels_read));
-        }
-        const int64_t levels_bytes =
-            static_cast<int64_t>(d.repetition_levels_byte_length) + d.definition_levels_byte_length;
-        if (d.repetition_levels_byte_length < 0 || d.definition_levels_byte_length < 0 ||
-            levels_bytes > static_cast<int64_t>(body_size) || levels_bytes > h.uncompressed_page_size) {
-          throw FormatError(page_context + ": level byte lengths exceed the page");
-        }
-        const size_t n = static_cast<size_t>(d.num_values);
-        if (leaf.max_rep > 0) {
-          decode_levels_rle(body, d.repetition_levels_byte_length, n, leaf.max_rep, &raw->rep,
-                            page_context + " repetition levels");
-        }
-        size_t non_null = n;
-        if (leaf.max_def > 0) {
-          const size_t before = raw->def.size();
-          decode_levels_rle(body + d.repetition_levels_byte_length, d.definition_levels_byte_length, n,
-                            leaf.max_def, &raw->def, page_context + " definition levels");
-          non_null = count_equal(raw->def, before, leaf.max_def);
-        }
-        if (non_null != n - static_cast<size_t>(d.num_nulls)) {
-          throw FormatError(fmt::format("{}: header says {} nulls, definition levels say {}", page_context,
-                                        d.num_nulls, n - non_null));
-        }
-        const uint8_t* values = body + levels_bytes;
-        const size_t values_size = body_size - static_cast<size_t>(levels_bytes);
-        const size_t uncompressed_values = static_cast<size_t>(h.uncompressed_page_size - levels_bytes);
-        if (d.is_compressed && meta.codec != Codec::kUncompressed) {
-          page_buffer.resize(uncompressed_values);
-          decompress(meta.codec, values, values_size, page_buffer.data(), page_buffer.size(), page_context);
-          decode_values(d.encoding, page_buffer.data(), page_buffer.size(), non_null, leaf, dict, &raw->fixed,
-                        &raw->bytes, page_context);
-        } else {
-          decode_values(d.encoding, values, values_size, non_null, leaf, dict, &raw->fixed, &raw->bytes,
-                        page_context);
-        }
-        levels_read += d.num_values;
-        raw->num_values += static_cast<int64_t>(non_null);
-        break;
-      }
-      case PageType::kIndexPage: break;  // skipped
-    }
+    decoder.decode(decoder.next_page(chunk, &pos, page_context), page_context);
   }
-  raw->num_levels += levels_read;
+  raw->num_levels += decoder.levels_read();
 }
 
 ColumnData ParquetReader::read_column(int leaf_index, const std::vector<int>& row_groups) const {

@@ -13,6 +13,8 @@
 // reads never go past the data they were given. IoError for OS failures.
 // Thread-safety: a ParquetReader may be shared; read_column() is safe to call concurrently
 // (pread, no shared cursor).
+// Ownership: the reader owns its file descriptor and is neither copyable nor movable (a copy
+// would close the descriptor twice); open() hands it out as a unique_ptr, share it by reference.
 #pragma once
 
 #include <cstdint>
@@ -64,6 +66,10 @@ class ParquetReader {
   // Opens `path` and parses its footer. Throws IoError / FormatError naming the file.
   static std::unique_ptr<ParquetReader> open(const std::string& path);
   ~ParquetReader();
+  ParquetReader(const ParquetReader&) = delete;
+  ParquetReader& operator=(const ParquetReader&) = delete;
+  ParquetReader(ParquetReader&&) = delete;
+  ParquetReader& operator=(ParquetReader&&) = delete;
 
   const std::string& path() const { return path_; }
   const FileMetaData& metadata() const { return metadata_; }
@@ -101,7 +107,11 @@ class ParquetReader {
  private:
   ParquetReader() = default;
   struct RawColumn;
+  class PageDecoder;  // decodes one column chunk's pages into a RawColumn (reader.cc)
+  // Decodes row group `row_group`'s chunk of `leaf`, appending its levels and values to *raw.
   void read_chunk(int row_group, int leaf, RawColumn* raw) const;
+  // The chunk's bytes, from its first page; FormatError when they lie outside the data area.
+  std::vector<uint8_t> read_chunk_bytes(const ColumnMetaData& meta, const std::string& context) const;
   std::vector<uint8_t> read_range(int64_t offset, int64_t length, const std::string& what) const;
   std::string chunk_context(int row_group, int leaf) const;
 
