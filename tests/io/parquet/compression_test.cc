@@ -9,15 +9,17 @@ namespace {
 
 class CompressionTest : public testing::FluxvlaTest {};
 
-std::string sample_bytes(size_t n) {
-  Rng rng(1);
+// Compressible bytes: a repeating pattern with every 7th byte random (from `seed`).
+std::string sample_bytes(size_t n, uint64_t seed) {
+  Rng rng(seed);
   std::string s(n, '\0');
   for (size_t i = 0; i < n; ++i) s[i] = static_cast<char>(i % 7 == 0 ? rng.uniform_int(0, 255) : 'a' + i % 3);
   return s;
 }
 
 TEST_F(CompressionTest, EveryCodecRoundTrips) {
-  const std::string data = sample_bytes(10000);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 1);
+  const std::string data = sample_bytes(10000, seed);
   for (Codec c : {Codec::kUncompressed, Codec::kSnappy, Codec::kZstd, Codec::kGzip}) {
     std::string packed;
     compress(c, reinterpret_cast<const uint8_t*>(data.data()), data.size(), &packed);
@@ -32,7 +34,8 @@ TEST_F(CompressionTest, EveryCodecRoundTrips) {
 }
 
 TEST_F(CompressionTest, CorruptOrMisSizedInputIsAnError) {
-  const std::string data = sample_bytes(4000);
+  FLUXVLA_TEST_SEED_SCOPE(seed, 1);
+  const std::string data = sample_bytes(4000, seed);
   for (Codec c : {Codec::kSnappy, Codec::kZstd, Codec::kGzip}) {
     std::string packed;
     compress(c, reinterpret_cast<const uint8_t*>(data.data()), data.size(), &packed);

@@ -12,10 +12,11 @@ namespace {
 class EncodingTest : public testing::FluxvlaTest {};
 
 TEST_F(EncodingTest, RleHybridRoundTripsRandomMixesOfRunsAndLiterals) {
-  const uint64_t seed = 99;
+  FLUXVLA_TEST_SEED_SCOPE(seed, 99);
   Rng rng(seed);
   const std::string context = "levels";
-  for (int trial = 0; trial < 300; ++trial) {
+  const int trials = testing::test_repeat(300);
+  for (int trial = 0; trial < trials; ++trial) {
     const int width = static_cast<int>(rng.uniform_int(1, 20));
     const size_t n = static_cast<size_t>(rng.uniform_int(0, 500));
     std::vector<uint32_t> values(n);
@@ -32,7 +33,7 @@ TEST_F(EncodingTest, RleHybridRoundTripsRandomMixesOfRunsAndLiterals) {
     std::vector<uint32_t> decoded(n);
     RleDecoder decoder(reinterpret_cast<const uint8_t*>(encoded.data()), encoded.size(), width, &context);
     decoder.decode(decoded.data(), n);
-    ASSERT_EQ(decoded, values) << "seed " << seed << " trial " << trial << " width " << width;
+    ASSERT_EQ(decoded, values) << "trial " << trial << " width " << width;
   }
 }
 
