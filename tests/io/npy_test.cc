@@ -1,5 +1,8 @@
 #include "fluxvla/io/npy.h"
 
+#include <fmt/format.h>
+
+#include <algorithm>
 #include <random>
 
 #include "test_support.h"
@@ -127,19 +130,55 @@ TEST_F(NpyTest, EveryTruncationIsAFormatError) {
   }
 }
 
-TEST_F(NpyTest, RandomCorruptionNeverCrashes) {
+TEST_F(NpyTest, RandomHeaderCorruptionDecodesTheDataOrIsANamedFormatError) {
+  // One byte of the 128-byte header is replaced per case; the data bytes [128, 152) are never
+  // touched. A decode that succeeds must therefore return exactly them as int32 [2, 3] (only
+  // padding or spelling changed), byte-swapped per element if the flip made the descr big-endian
+  // ('<i4' -> '>i4'), or as float32 if it made it '<f4'. Anything else must be a FormatError that
+  // names the input and says what is wrong. Both outcomes must occur.
+  FLUXVLA_TEST_SEED_SCOPE(seed, 42);
+  std::mt19937_64 rng(seed);
   const std::string good = encode_npy(Array::from_vector<int32_t>({1, 2, 3, 4, 5, 6}, {2, 3}));
-  const uint32_t seed = 42;
-  std::mt19937 rng(seed);
-  for (int iter = 0; iter < 2000; ++iter) {
+  constexpr size_t kHeader = 128;
+  ASSERT_EQ(good.size(), kHeader + 24);
+  const std::string data = good.substr(kHeader);
+  std::string swapped = data;
+  for (size_t i = 0; i < swapped.size(); i += 4) std::reverse(swapped.begin() + i, swapped.begin() + i + 4);
+  const size_t byte_order = good.find("'<i4'") + 1;  // the '<' of the descr; its kind letter follows
+  ASSERT_NE(byte_order, std::string::npos + 1);
+  int decoded = 0, refused = 0;
+  auto check = [&](size_t at, uint8_t value) {
     std::string bytes = good;
-    bytes[rng() % 128] = static_cast<char>(rng() & 0xff);
+    bytes[at] = static_cast<char>(value);
+    SCOPED_TRACE(fmt::format("byte {} = 0x{:02x}", at, value));
     try {
-      decode_npy(as_bytes(bytes));
-    } catch (const FormatError&) {
+      const Array a = decode_npy(as_bytes(bytes), "x.npy");
+      ++decoded;
+      const bool big_endian = at == byte_order && value == '>';
+      const bool as_float = at == byte_order + 1 && value == 'f';
+      EXPECT_EQ(a.describe(), as_float ? "float32[2, 3]" : "int32[2, 3]");
+      ASSERT_EQ(a.nbytes(), data.size());
+      EXPECT_EQ(std::string(static_cast<const char*>(a.raw()), a.nbytes()), big_endian ? swapped : data)
+          << "the decoded values are not the file's data bytes" << (big_endian ? ", byte-swapped" : "");
+    } catch (const FormatError& e) {
+      ++refused;
+      const std::string message = e.what();
+      EXPECT_EQ(message.rfind("x.npy: ", 0), 0u) << message;
+      EXPECT_GT(message.size(), std::string("x.npy: ").size() + 10) << "no reason given: " << message;
     }
+  };
+  // Every value of the descr's bytes ('<i4' and its quotes: the byte order and kind cases)...
+  for (size_t at = byte_order - 1; at < byte_order + 4; ++at) {
+    for (int value = 0; value < 256; ++value) check(at, static_cast<uint8_t>(value));
   }
-  SUCCEED() << "seed " << seed;
+  // ...and random bytes anywhere in the header.
+  const int trials = testing::test_repeat(2000);
+  for (int trial = 0; trial < trials; ++trial) {
+    const size_t at = rng() % kHeader;
+    check(at, static_cast<uint8_t>(rng() & 0xff));
+  }
+  EXPECT_GT(decoded, 0) << "no corrupted header decoded (padding flips should)";
+  EXPECT_GT(refused, 0) << "no corrupted header was refused";
 }
 
 TEST_F(NpyTest, MissingFileIsAnIoError) {
