@@ -1,6 +1,9 @@
 #include "fluxvla/io/jpeg.h"
 
+#include <fmt/format.h>
+
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include "test_support.h"
@@ -115,25 +118,93 @@ TEST_F(JpegTest, MaxPixelsGuard) {
   FLUXVLA_EXPECT_THROW_WITH(decode_jpeg(as_bytes(good), {.max_pixels = 100}), FormatError, "max_pixels");
 }
 
-TEST_F(JpegTest, RandomCorruptionNeverCrashes) {
+// Decodes `bytes` (with a decoder of its own: see DecoderIsReusableAfterAnError); on FormatError
+// returns nullopt after checking that the message names the input and the problem.
+std::optional<Array> decode_or_named_error(const std::string& bytes, bool strict) {
+  try {
+    return decode_jpeg(as_bytes(bytes), {.strict = strict}, "cam.jpg");
+  } catch (const FormatError& e) {
+    const std::string message = e.what();
+    EXPECT_EQ(message.rfind("cam.jpg: ", 0), 0u) << message;
+    EXPECT_NE(message.find("JPEG"), std::string::npos) << "the message does not say what failed: " << message;
+    return std::nullopt;
+  }
+}
+
+TEST_F(JpegTest, RandomCorruptionDecodesConsistentlyOrIsANamedFormatError) {
+  // Each corrupted input is decoded strictly and leniently. Per input: a decode returns a uint8
+  // [H, W, 3] image of the size its header declares, or throws a FormatError naming the input; a
+  // strict decode never accepts what the lenient one refuses, and when both accept they return the
+  // same pixels (strict only adds "stop on warning"). All three outcomes (both accept, lenient
+  // only, both refuse) must occur.
   expect_warnings();
+  FLUXVLA_TEST_SEED_SCOPE(seed, 7);
+  std::mt19937_64 rng(seed);
   const std::string good = encode_jpeg(smooth_image(32, 32), {.quality = 80});
-  const uint32_t seed = 7;
-  std::mt19937 rng(seed);
-  JpegDecoder decoder;
-  int decoded = 0;
-  for (int iter = 0; iter < 500; ++iter) {
+  const int trials = testing::test_repeat(250);
+  int both = 0, lenient_only = 0, neither = 0, empty_images = 0;
+  for (int trial = 0; trial < trials; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
     std::string bytes = good;
     const int flips = 1 + static_cast<int>(rng() % 8);
     for (int f = 0; f < flips; ++f) bytes[rng() % bytes.size()] = static_cast<char>(rng() & 0xff);
-    try {
-      const Array out = decoder.decode(as_bytes(bytes), {.strict = (iter % 2) == 0});
-      ASSERT_EQ(out.dim(2), 3);
-      ++decoded;
-    } catch (const FormatError&) {
+    const std::optional<Array> strict = decode_or_named_error(bytes, true);
+    const std::optional<Array> lenient = decode_or_named_error(bytes, false);
+    for (const std::optional<Array>* out : {&strict, &lenient}) {
+      if (!out->has_value()) continue;
+      const JpegInfo info = read_jpeg_info(as_bytes(bytes));
+      if (info.width == 0 && info.height == 0 && (*out)->describe() == "uint8[0, 0, 3]") {
+        // KNOWN DEFECT (reported, src/fluxvla/io/jpeg.cc): a datastream without an image decodes
+        // leniently to an empty image instead of a FormatError; see
+        // DISABLED_DatastreamWithoutAnImageIsAFormatError. Counted, not accepted silently.
+        ++empty_images;
+        continue;
+      }
+      ASSERT_GT(info.width, 0);
+      ASSERT_GT(info.height, 0);
+      ASSERT_EQ((*out)->describe(), fmt::format("uint8[{}, {}, 3]", info.height, info.width));
+    }
+    if (strict) {
+      ASSERT_TRUE(lenient.has_value()) << "the strict decoder accepted an input the lenient one refused";
+      EXPECT_TRUE(strict->equals(*lenient)) << "strict and lenient decodes of one input differ";
+      ++both;
+    } else {
+      ++(lenient ? lenient_only : neither);
     }
   }
-  SUCCEED() << "seed " << seed << ", decoded " << decoded;
+  EXPECT_GT(both, 0) << "no corrupted input decoded strictly";
+  EXPECT_GT(lenient_only, 0) << "no corrupted input decoded with a warning only";
+  EXPECT_GT(neither, 0) << "no corrupted input was refused";
+  EXPECT_LT(empty_images, trials / 50) << "the known empty-image defect became common";
+}
+
+// KNOWN DEFECT (reported; enable once src/fluxvla/io/jpeg.cc is fixed): after a FormatError the
+// decoder's libturbojpeg handle keeps the failed header's state, and every later call on the same
+// JpegDecoder fails with that stale error, even on a valid JPEG.
+TEST_F(JpegTest, DISABLED_DecoderIsReusableAfterAnError) {
+  const std::string good = encode_jpeg(smooth_image(32, 32), {.quality = 80});
+  std::string bad = good;
+  const size_t dqt = good.find("\xff\xdb");  // the first quantization table
+  ASSERT_NE(dqt, std::string::npos);
+  bad[dqt + 4] = static_cast<char>(0x0f);  // table index 15: "Bogus DQT index"
+  JpegDecoder decoder;
+  EXPECT_THROW(decoder.decode(as_bytes(bad)), FormatError);
+  EXPECT_EQ(decoder.decode(as_bytes(good)).describe(), "uint8[32, 32, 3]");
+}
+
+// KNOWN DEFECT (reported; enable once src/fluxvla/io/jpeg.cc is fixed): when a marker segment's
+// length runs past the end of the data (here APP0's), libjpeg skips to the end, finds no image and
+// reads the size as 0 x 0; the lenient decoder then returns uint8[0, 0, 3] (with the warning "JPEG
+// datastream contains no image") instead of throwing a FormatError. Found by
+// RandomCorruptionDecodesConsistentlyOrIsANamedFormatError (seed 7, trial 198).
+TEST_F(JpegTest, DISABLED_DatastreamWithoutAnImageIsAFormatError) {
+  expect_warnings();
+  std::string bad = encode_jpeg(smooth_image(32, 32), {.quality = 80});
+  ASSERT_EQ(bad.substr(0, 4), "\xff\xd8\xff\xe0");  // SOI, APP0 (JFIF)
+  bad[4] = static_cast<char>(0xc9);                 // APP0 length 51472: past the end
+  bad[5] = static_cast<char>(0x10);
+  FLUXVLA_EXPECT_THROW_WITH(decode_jpeg(as_bytes(bad), {}, "cam.jpg"), FormatError, "cam.jpg");
+  FLUXVLA_EXPECT_THROW_WITH(decode_jpeg(as_bytes(bad), {.strict = false}, "cam.jpg"), FormatError, "cam.jpg");
 }
 
 }  // namespace
