@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <fstream>
+#include <optional>
 #include <random>
 
 #include "fluxvla/io/video_encoder.h"
@@ -68,8 +69,8 @@ TEST_F(VideoDecoderTest, SummaryDescribesTheStream) {
 TEST_F(VideoDecoderTest, RandomAccessReturnsTheRightFramesInCallerOrder) {
   for (const fs::path& path : {av1_path(), h264_path()}) {
     SCOPED_TRACE(path.filename().string());
-    const uint32_t seed = 99;
-    std::mt19937 rng(seed);
+    FLUXVLA_TEST_SEED_SCOPE(seed, 99);
+    std::mt19937_64 rng(seed);
     VideoDecoder decoder(path);
     for (int call = 0; call < 12; ++call) {
       std::vector<int> wanted;
@@ -80,7 +81,7 @@ TEST_F(VideoDecoderTest, RandomAccessReturnsTheRightFramesInCallerOrder) {
       ASSERT_EQ(got.dim(0), n == 0 ? 0 : static_cast<int64_t>(wanted.size()));
       for (size_t i = 0; i < wanted.size(); ++i) {
         EXPECT_EQ(decoded_level(got, static_cast<int64_t>(i)), wanted[i] % kLevels)
-            << "seed " << seed << " call " << call << " frame " << wanted[i];
+            << "call " << call << " frame " << wanted[i];
       }
     }
   }
@@ -92,7 +93,8 @@ TEST_F(VideoDecoderTest, EveryFrameOfEachCodecInRandomOrderIsExactVsSequential) 
     std::vector<int> all(kFrames);
     for (int i = 0; i < kFrames; ++i) all[i] = i;
     const Array sequential = VideoDecoder(path).decode_at(frame_times(all));
-    std::mt19937 rng(5);
+    FLUXVLA_TEST_SEED_SCOPE(seed, 5);
+    std::mt19937_64 rng(seed);
     std::shuffle(all.begin(), all.end(), rng);
     VideoDecoder decoder(path);
     for (const int f : all) {
@@ -151,45 +153,95 @@ TEST_F(VideoDecoderTest, MissingAndNonVideoFiles) {
                             "text.mp4");
 }
 
-// Truncated and corrupted files: open or decode fails with FormatError, or decoding returns
-// frames; never a crash (run under ASan too).
-TEST_F(VideoDecoderTest, TruncatedAndCorruptFilesNeverCrash) {
+// Offset of the top-level mp4 box `type` ("moov"), or npos. ISO BMFF boxes: 32-bit big-endian size
+// (1: a 64-bit size follows the type) then a 4-character type.
+size_t top_level_box(const std::string& mp4, const std::string& type) {
+  size_t pos = 0;
+  while (pos + 8 <= mp4.size()) {
+    uint64_t size = 0;
+    for (int i = 0; i < 4; ++i) size = size << 8 | static_cast<uint8_t>(mp4[pos + i]);
+    if (mp4.compare(pos + 4, 4, type) == 0) return pos;
+    if (size == 1 && pos + 16 <= mp4.size()) {
+      size = 0;
+      for (int i = 8; i < 16; ++i) size = size << 8 | static_cast<uint8_t>(mp4[pos + i]);
+    }
+    if (size < 8) return std::string::npos;
+    pos += size;
+  }
+  return std::string::npos;
+}
+
+// Opens and decodes `wanted` from `path`; on FormatError returns nullopt after checking that the
+// message names the file.
+std::optional<Array> decode_or_named_error(const fs::path& path, const std::vector<int>& wanted,
+                                           bool strict) {
+  try {
+    VideoDecoder decoder(path, {.strict = strict});
+    return decoder.decode_at(frame_times(wanted));
+  } catch (const FormatError& e) {
+    EXPECT_NE(std::string(e.what()).find(path.filename().string()), std::string::npos)
+        << "the error does not name the file: " << e.what();
+    return std::nullopt;
+  }
+}
+
+// Truncated and corrupted files, per input: open or decode fails with a FormatError naming the
+// file, or decoding returns the requested frames in the right shape; never a crash (run under ASan
+// too).
+TEST_F(VideoDecoderTest, TruncatedAndCorruptFilesFailByNameOrDecodeTheRequestedFrames) {
   TempDir dir;
+  FLUXVLA_TEST_SEED_SCOPE(seed, 11);
+  std::mt19937_64 rng(seed);
+  const std::vector<int> wanted = {0, 7, 15, 39};
   for (const fs::path& source : {av1_path(), h264_path()}) {
+    SCOPED_TRACE(source.filename().string());
     const std::string good = read_bytes(source);
-    const std::vector<int> wanted = {0, 7, 15, 39};
-    int decoded = 0, failed = 0;
+    const Array reference = VideoDecoder(source).decode_at(frame_times(wanted));
+    // FFmpeg's mp4 muxer writes the index (moov) after the frames (mdat): a prefix that ends at or
+    // before moov has no index and must fail. A cut inside moov may only succeed if it still
+    // decodes the very frames of the whole file.
+    const size_t moov = top_level_box(good, "moov");
+    ASSERT_NE(moov, std::string::npos);
+    ASSERT_NE(top_level_box(good, "mdat"), std::string::npos);
+    ASSERT_LT(top_level_box(good, "mdat"), moov);
     for (size_t cut = 0; cut < good.size(); cut += std::max<size_t>(1, good.size() / 37)) {
-      const fs::path p = dir.write("trunc.mp4", good.substr(0, cut));
-      try {
-        VideoDecoder decoder(p);
-        decoder.decode_at(frame_times(wanted));
-        ++decoded;
-      } catch (const FormatError&) {
-        ++failed;
+      SCOPED_TRACE("cut at " + std::to_string(cut) + " of " + std::to_string(good.size()));
+      const std::optional<Array> got =
+          decode_or_named_error(dir.write("trunc.mp4", good.substr(0, cut)), wanted, false);
+      if (cut <= moov) {
+        EXPECT_FALSE(got.has_value()) << "a prefix without the moov index decoded";
+      }
+      if (got) {
+        EXPECT_TRUE(got->equals(reference)) << "a truncated file decoded to other frames";
       }
     }
-    EXPECT_GT(failed, 0);
-    std::mt19937 rng(11);
+    // Corruption: per input, strict (AV_EF_EXPLODE) never accepts what the lenient decoder
+    // refuses, and accepted frames have the requested shape; where both accept they agree.
+    const int trials = testing::test_repeat(25);
     int lenient_failed = 0, strict_failed = 0;
-    for (int iter = 0; iter < 25; ++iter) {
+    for (int trial = 0; trial < trials; ++trial) {
+      SCOPED_TRACE("corruption trial " + std::to_string(trial));
       std::string bytes = good;
-      for (int f = 0; f < 20; ++f) bytes[rng() % bytes.size()] = static_cast<char>(rng() & 0xff);
+      const int flips = 1 + static_cast<int>(rng() % 20);
+      for (int f = 0; f < flips; ++f) bytes[rng() % bytes.size()] = static_cast<char>(rng() & 0xff);
       const fs::path p = dir.write("corrupt.mp4", bytes);
-      for (const bool strict : {false, true}) {
-        try {
-          VideoDecoder decoder(p, {.strict = strict});
-          decoder.decode_at(frame_times(wanted));
-          ++decoded;
-        } catch (const FormatError&) {
-          ++(strict ? strict_failed : lenient_failed);
+      const std::optional<Array> lenient = decode_or_named_error(p, wanted, false);
+      const std::optional<Array> strict = decode_or_named_error(p, wanted, true);
+      for (const std::optional<Array>* out : {&lenient, &strict}) {
+        if (*out) {
+          EXPECT_EQ((*out)->describe(), "uint8[4, 64, 64, 3]");
         }
       }
+      if (strict) {
+        ASSERT_TRUE(lenient.has_value()) << "the strict decoder accepted an input the lenient one refused";
+        EXPECT_TRUE(strict->equals(*lenient)) << "strict and lenient decodes of one input differ";
+      }
+      lenient_failed += !lenient;
+      strict_failed += !strict;
     }
-    // strict (AV_EF_EXPLODE) never accepts what the lenient decoder refuses.
-    EXPECT_GE(strict_failed, lenient_failed);
-    SUCCEED() << decoded << " decoded, " << failed << " truncations failed, " << lenient_failed << " / "
-              << strict_failed << " corruptions failed lenient / strict";
+    // Both outcomes occur (about half of the inputs decode leniently with these flip counts).
+    EXPECT_LT(lenient_failed, trials) << "no corrupted input decoded";
+    EXPECT_GT(strict_failed, 0) << "no corrupted input was refused";
   }
 }
 
