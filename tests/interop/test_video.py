@@ -191,17 +191,67 @@ def test_concatenated_episodes_match_pyav_at_lerobot_v3_offsets(tmp_path, media_
     assert [marker(f) for f in ours] == [(9 + j) % 12 for j in range(5)]
 
 
-def test_truncated_files_never_crash(tmp_path, media_tool):
+def mp4_boxes(data, start=0, end=None):
+    """[(type, start, end)] of the ISO BMFF boxes in data[start:end]: a 32-bit big-endian size (1: a
+    64-bit size follows the type; 0: to the end) then a 4-character type."""
+    end = len(data) if end is None else end
+    boxes, pos = [], start
+    while pos + 8 <= end:
+        size, kind = int.from_bytes(data[pos:pos + 4], "big"), data[pos + 4:pos + 8].decode("latin-1")
+        if size == 1:
+            size = int.from_bytes(data[pos + 8:pos + 16], "big")
+        elif size == 0:
+            size = end - pos
+        assert size >= 8, (kind, pos, size)
+        boxes.append((kind, pos, pos + size))
+        pos += size
+    return boxes
+
+
+def test_truncated_files_fail_by_name_unless_they_still_decode_the_frames(tmp_path, media_tool):
+    """A prefix of an mp4 must fail with a FluxVLA error (exit 1) naming the file, or decode exactly
+    the frames the whole file gives; never a signal, never other frames.
+
+    FFmpeg's mp4 muxer (no faststart) writes ftyp, mdat (the coded frames), then moov (the index:
+    sample sizes, offsets and timestamps). A cut at or before moov's start loses the whole index, and
+    any cut into mdat also loses frame data: those must fail, the empty file included. A cut inside
+    moov is checked at every child box boundary: it may succeed only where FFmpeg still finds
+    everything the requested frames need (e.g. only the trailing udta is lost)."""
     np.save(tmp_path / "src.npy", make_frames(10, 64, 64))
     path = tmp_path / "v.mp4"
     subprocess.run([str(media_tool), "encode-video", str(tmp_path / "src.npy"), str(path), "h264", str(FPS)],
                    check=True, capture_output=True)
     good = path.read_bytes()
-    for cut in range(0, len(good), max(1, len(good) // 25)):
+    boxes = mp4_boxes(good)
+    kinds = [k for k, _, _ in boxes]
+    assert "mdat" in kinds and kinds[-1] == "moov", kinds  # the layout the rule below relies on
+    _, moov_start, moov_end = boxes[-1]
+    assert moov_end == len(good)
+    times = "0,0.1,0.3"  # frames 0, 3 and 9 of 10: frame 9 is the last in mdat
+    reference = ours_decode(media_tool, path, [0, 0.1, 0.3], tmp_path / "ref.npy")
+    cuts = set(range(0, len(good), max(1, len(good) // 25)))
+    cuts |= {0, moov_start, moov_start + 8, len(good) - 1}
+    for _, start, end in mp4_boxes(good, moov_start + 8, moov_end):  # mvhd, trak, udta, ...
+        cuts |= {start + 8, end}
+    cuts.discard(len(good))
+    succeeded = []
+    for cut in sorted(cuts):
         bad = tmp_path / "cut.mp4"
         bad.write_bytes(good[:cut])
-        proc = subprocess.run([str(media_tool), "decode-video", str(bad), str(tmp_path / "o.npy"), "0,0.1,0.3"],
+        out = tmp_path / "o.npy"
+        out.unlink(missing_ok=True)
+        proc = subprocess.run([str(media_tool), "decode-video", str(bad), str(out), times],
                               capture_output=True, text=True)
-        assert proc.returncode in (0, 1), (cut, proc.returncode, proc.stderr)  # never a signal
+        where = f"cut at {cut} of {len(good)} (moov at {moov_start})"
+        assert proc.returncode in (0, 1), (where, proc.returncode, proc.stderr)  # 1: a fluxvla::Error
+        if cut <= moov_start:
+            assert proc.returncode == 1, f"{where}: decoded without its index"
         if proc.returncode == 1:
-            assert "cut.mp4" in proc.stderr
+            message = proc.stderr.strip()
+            assert "cut.mp4" in message and len(message) > len(str(bad)) + 10, (where, message)
+        else:
+            got = np.load(out)
+            assert got.shape == reference.shape and np.array_equal(got, reference), f"{where}: other frames"
+            succeeded.append(cut)
+    # Some cut inside moov fails too (the index itself is required), so the rule above is not vacuous.
+    assert len(succeeded) < len([c for c in cuts if c > moov_start]), succeeded
