@@ -28,14 +28,15 @@ divided by our num_threads 1 run. Our 2-thread run is reported separately, label
 Agreement (the run exits 1 after writing its JSON when a check fails; `agreement` records all):
   - Ruckig's positions vs our filter's, every step of every timed call: <= 1e-6 (the interop
     test's tolerance, tests/interop/test_postprocess_ruckig.py; both compute the same time-optimal
-    profile, so only round-off separates them: measured ~1e-12).
-  - OSQP tight vs our MPC, over the joint solves OSQP reports `solved`: max |dq| <= 1e-2 rad.
-    OSQP's eps 1e-6 bounds its residuals, not its distance to the optimum; on this badly
-    conditioned QP (a triple integrator) a residual-converged ADMM iterate still sits up to
-    ~1e-3 rad away (measured 4e-4 .. 1.2e-3), while a wrong formulation on either side moves q by
-    the tracking error (~1e-1 rad, as the original's problem without the viability box shows).
-    OSQP at the original's loose settings (eps_abs 1e-2) is recorded, not gated: its iterate is
-    only known to within its tolerance.
+    profile, so only round-off separates them: measured 9.3e-13).
+  - OSQP tight vs our MPC, over the joint solves OSQP reports `solved` (3477 of 3600 at
+    --calls 300; the other 123 stop at max_iter 20000): max |dq| <= 1e-3 rad. OSQP's eps 1e-6
+    bounds its residuals, not its distance to the optimum; on this badly conditioned QP (a triple
+    integrator) a residual-converged ADMM iterate still sits away from it. Measured (2026-12-17,
+    every run identical): 1.05e-4 rad over the solved joints (1.2e-3 including the max_iter ones),
+    so the tolerance leaves ~10x margin; a wrong formulation on either side moves q by far more
+    (the original's problem without our viability box: 1.9e-1 rad; OSQP at the original's loose
+    eps_abs 1e-2: 3.1e-2). Those two are recorded, not gated.
   - Our runs agree with each other (1 and 2 threads, every repeat): identical positions, since the
     joints are solved independently and deterministically.
   - Ours: no fallbacks, limits held (max limit ratio <= 1 + 1e-9).
@@ -63,7 +64,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests" / "
 from test_postprocess_osqp import build_qp  # noqa: E402  (the same QP the interop test checks)
 
 RUCKIG_TOLERANCE = 1e-6
-OSQP_TIGHT_TOLERANCE = 1e-2
+OSQP_TIGHT_TOLERANCE = 1e-3  # rad; measured 1.05e-4 (see the docstring)
 LIMIT_RATIO_TOLERANCE = 1e-9
 
 
