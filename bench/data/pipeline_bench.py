@@ -17,7 +17,9 @@ Sides (the JSON's "threads" and "setup" per side):
                           on the calling thread; N >= 1: N loader threads), 1 decoder thread per
                           reader, decoders kept open (LeRobotDataset's default max_open_videos 64).
                           One warm-up batch, then --samples / 8 timed batches (see the tool's
-                          header for what is timed with 0 and with >= 1 workers).
+                          header for what is timed with 0 and with >= 1 workers). Measured against
+                          `fluxvla data bench --workers 0` on the same dataset, interleaved: 619-659
+                          vs 649-672 samples/s (the digests between batches cost it ~2-5%).
   python_1_thread         numpy + PIL + PyAV + `tokenizers`, one Python thread: pyarrow tables
                           (bench/data/lerobot_sample_bench.py's PythonBaseline), PyAV decoding as
                           LeRobot does (open, seek, decode and RGB-convert forward, close, per
@@ -27,6 +29,7 @@ Sides (the JSON's "threads" and "setup" per side):
   python_default_threads  the same with PyAV's default codec threading (LeRobot sets none).
   python_reuse_1_thread   the same with containers kept open (video_bench.py's PyAVReuse): the
                           same decoder caching as ours.
+Both sides run with the CLI's allocator settings (glibc keeps freed buffers: keep_freed_memory).
 Every side gets the same samples in the same batches: the warm-up batch and the timed batches are
 the ones ours_workers_0's first run reports (the loader's shuffled epoch order, the same for any
 worker count). What still differs in the setups: Python loads its pyarrow tables in the
@@ -50,6 +53,7 @@ second worker count, before the comparisons (tests both checks).
 usage: bench/data/pipeline_bench.py [--build-dir build] [--samples 200] [--repeats 3] [--out FILE]
 """
 import argparse
+import ctypes
 import json
 import os
 import pathlib
@@ -191,6 +195,20 @@ class PythonPipeline(PythonBaseline):
         return out
 
 
+def keep_freed_memory():
+    """Ours' allocator settings (pipeline_sample_bench's and the CLI's main()) for this process.
+
+    glibc then keeps freed sample buffers (no munmap below 64 MB, no trim below 512 MB), so they do
+    not page-fault again. Without it the Python baseline's speed depends on what ran before it in
+    the process (glibc raises its mmap threshold after the first large free): measured 184-195
+    samples/s cold vs 222-285 with these settings (224x224 variant, 2026-12-17).
+    """
+    libc = ctypes.CDLL("libc.so.6")
+    m_trim_threshold, m_mmap_threshold = -1, -3  # malloc.h
+    if libc.mallopt(m_mmap_threshold, 64 << 20) != 1 or libc.mallopt(m_trim_threshold, 512 << 20) != 1:
+        sys.exit("pipeline_bench: mallopt failed")
+
+
 def machine_info():
     model = ""
     try:
@@ -297,6 +315,7 @@ def main():
                         help="perturb one Python action value and one ours digest before the comparisons "
                              "(tests both checks)")
     args = parser.parse_args()
+    keep_freed_memory()
     if 0 not in args.workers:
         sys.exit("pipeline_bench: --workers must include 0 (its first run is the reference dump)")
     build = pathlib.Path(args.build_dir).resolve()
@@ -324,6 +343,7 @@ def main():
              "python_reuse_1_thread": "as python_1_thread, but containers opened on first use (warm-up batch) and "
                                       "kept, seek per sample, only the returned frame converted: ours' caching"}
     results = {"benchmark": "pi0_sample_pipeline", "command": " ".join(sys.argv),
+               "allocator": "both sides: glibc mallopt M_MMAP_THRESHOLD 64 MB, M_TRIM_THRESHOLD 512 MB (the CLI's)",
                "config": str(CONFIG.relative_to(REPO)), "episodes": EPISODES,
                "episode_length": LENGTH, "cameras": len(CAMERAS), "action_horizon": HORIZON, "pad_dim": PAD_DIM,
                "max_length": MAX_LEN, "batch_size": BATCH, "timed_samples": batches * BATCH, "warmup_batches": 1,
