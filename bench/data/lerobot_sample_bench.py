@@ -27,7 +27,8 @@ run dumps every array it returns; every fluxvla run must be bit-identical to it 
 digests), and every Python run, sample by sample: state and action bytes identical (tolerance 0:
 both sides copy the same float32 values out of the same Parquet file, no arithmetic), both camera
 frames within 1 level (AV1 decoding is bit-exact by specification; the two swscale builds'
-fixed-point YUV -> RGB rounding may differ by one level; see bench/io/video_bench.py).
+fixed-point YUV -> RGB rounding may differ by one level; see bench/io/video_bench.py). Measured
+2026-12-17: state / action identical and frames identical (0 levels) on every sample of every run.
 `--plant-disagreement` perturbs one Python action value and one fluxvla_reopen digest before the
 comparisons (tests both checks).
 

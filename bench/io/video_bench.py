@@ -29,9 +29,9 @@ it. Why 1: AV1 and H.264 decoding are bit-exact by specification, so the YUV pla
 sides then convert with swscale's bilinear yuv420p -> rgb24 (ours: Debian's FFmpeg 5.1, PyAV: its
 bundled FFmpeg), whose fixed-point rounding may differ by one level between builds / SIMD paths.
 A wrong frame, a wrong colour matrix or range, or a shifted chroma plane differs by far more
-(tens of levels). Measured: 0 (identical) in every run so far. `--plant-disagreement` flips a bit
-of one PyAV pixel and one ours_reopen digest before the comparisons, to show that both checks
-then fail the run.
+(tens of levels). Measured 2026-12-17: 0 on every query of every PyAV run (8 codec x pattern
+cases x 3 variants x 3 runs). `--plant-disagreement` flips a bit of one PyAV pixel and one
+ours_reopen digest before the comparisons, to show that both checks then fail the run.
 
 Patterns (LeRobot sampling): random_frame (shuffled loader, delta_timestamps [0]), window_2
 (delta_timestamps [-1/fps, 0], clamped at the episode start), sequential (one episode in
