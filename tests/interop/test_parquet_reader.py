@@ -4,14 +4,11 @@ version, nullable and nested layout must read back with exactly the values pyarr
 Values are compared through `fluxvla io inspect FILE --json --rows N`, one entry per leaf column
 (struct fields and list elements are separate Parquet columns: `vec.list.element`, `img.bytes`).
 
-Random tables are seeded reproducibly (a fixed seed, or crc32 of the test's parameters); set
-FLUXVLA_TEST_SEED=<n> to replay a failure, whose message names the seed.
+Random tables take their seed from conftest's `seed` fixture (crc32 of the test id, parameters
+included, or FLUXVLA_TEST_SEED to replay); a failure prints the seed.
 """
-import contextlib
 import json
 import math
-import os
-import zlib
 
 import numpy as np
 import pytest
@@ -91,27 +88,6 @@ def check_roundtrip(run_fluxvla, path, table):
     return ours
 
 
-def seed_or_env(fallback):
-    """FLUXVLA_TEST_SEED when set (to replay a failure), else `fallback`; as tests/test_support.h."""
-    text = os.environ.get("FLUXVLA_TEST_SEED", "")
-    return int(text) if text else fallback
-
-
-def params_seed(*params):
-    """A seed derived from a test's parameters: the same in every run (Python's hash() of a str is
-    randomized per process, so it is not usable here)."""
-    return seed_or_env(zlib.crc32(repr(params).encode()))
-
-
-@contextlib.contextmanager
-def seed_trace(seed):
-    """Appends the seed and how to replay it to any assertion failure inside the block."""
-    try:
-        yield
-    except AssertionError as e:
-        raise AssertionError(f"{e}\nseed {seed} (replay: FLUXVLA_TEST_SEED={seed})") from e
-
-
 def rng_table(seed, n=2500, nulls=True):
     rng = np.random.default_rng(seed)
     def maybe_null(values, p=0.1):
@@ -144,17 +120,15 @@ CODECS = ["NONE", "SNAPPY", "ZSTD", "GZIP"]
 @pytest.mark.parametrize("codec", CODECS)
 @pytest.mark.parametrize("page_version", ["1.0", "2.0"])
 @pytest.mark.parametrize("dictionary", [True, False])
-def test_codecs_page_versions_dictionary(tmp_path, run_fluxvla, codec, page_version, dictionary):
-    seed = params_seed(codec, page_version, dictionary)
-    with seed_trace(seed):
-        table = rng_table(seed=seed)
-        path = tmp_path / "t.parquet"
-        pq.write_table(table, path, compression=codec, data_page_version=page_version, use_dictionary=dictionary,
-                       row_group_size=700, data_page_size=2048)
-        ours = check_roundtrip(run_fluxvla, path, table)
-        assert len(ours["row_groups"]) == 4
-        pages = ours["row_groups"][0]["columns"][0]["pages"]
-        assert ("DATA_PAGE_V2" if page_version == "2.0" else "DATA_PAGE") in pages
+def test_codecs_page_versions_dictionary(tmp_path, run_fluxvla, seed, codec, page_version, dictionary):
+    table = rng_table(seed=seed)
+    path = tmp_path / "t.parquet"
+    pq.write_table(table, path, compression=codec, data_page_version=page_version, use_dictionary=dictionary,
+                   row_group_size=700, data_page_size=2048)
+    ours = check_roundtrip(run_fluxvla, path, table)
+    assert len(ours["row_groups"]) == 4
+    pages = ours["row_groups"][0]["columns"][0]["pages"]
+    assert ("DATA_PAGE_V2" if page_version == "2.0" else "DATA_PAGE") in pages
 
 
 @pytest.mark.parametrize("encoding,columns", [
@@ -164,41 +138,37 @@ def test_codecs_page_versions_dictionary(tmp_path, run_fluxvla, codec, page_vers
     ("BYTE_STREAM_SPLIT", ["timestamp", "f64", "state", "action64"]),
 ])
 @pytest.mark.parametrize("page_version", ["1.0", "2.0"])
-def test_non_default_encodings(tmp_path, run_fluxvla, encoding, columns, page_version):
-    seed = seed_or_env(7)
-    with seed_trace(seed):
-        table = rng_table(seed=seed).select(columns)
-        path = tmp_path / "t.parquet"
-        pq.write_table(table, path, use_dictionary=False, column_encoding={c: encoding for c in columns},
-                       data_page_version=page_version, row_group_size=1000, data_page_size=4096)
-        ours = check_roundtrip(run_fluxvla, path, table)
-        used = {e for g in ours["row_groups"] for c in g["columns"] for e in c["page_encodings"]}
-        assert encoding in used
+def test_non_default_encodings(tmp_path, run_fluxvla, seed, encoding, columns, page_version):
+    table = rng_table(seed=seed).select(columns)
+    path = tmp_path / "t.parquet"
+    pq.write_table(table, path, use_dictionary=False, column_encoding={c: encoding for c in columns},
+                   data_page_version=page_version, row_group_size=1000, data_page_size=4096)
+    ours = check_roundtrip(run_fluxvla, path, table)
+    used = {e for g in ours["row_groups"] for c in g["columns"] for e in c["page_encodings"]}
+    assert encoding in used
 
 
-def test_nested_layouts(tmp_path, run_fluxvla):
-    seed = seed_or_env(3)
-    with seed_trace(seed):
-        rng = np.random.default_rng(seed)
-        n = 400
-        nested = [None if i % 17 == 0 else [None if j % 5 == 4 else rng.normal(size=rng.integers(0, 4)).tolist()
-                                            for j in range(rng.integers(0, 4))] for i in range(n)]
-        table = pa.table({
-            "list_of_lists": pa.array(nested, type=pa.list_(pa.list_(pa.float64()))),
-            "grid": pa.array([rng.normal(size=(2, 3)).astype(np.float32).tolist() for _ in range(n)],
-                             type=pa.list_(pa.list_(pa.float32(), 3), 2)),
-            "image": pa.array([None if i % 11 == 0 else {"bytes": bytes([i % 256, 1, 2]), "path": f"frame_{i:06d}.png"}
-                               for i in range(n)], type=pa.struct([("bytes", pa.binary()), ("path", pa.string())])),
-            "list_of_struct": pa.array([[{"a": j, "b": str(j)} for j in range(i % 3)] for i in range(n)],
-                                       type=pa.list_(pa.struct([("a", pa.int64()), ("b", pa.string())]))),
-            "mapping": pa.array([[(f"k{j}", float(j)) for j in range(i % 4)] if i % 9 else None for i in range(n)],
-                                type=pa.map_(pa.string(), pa.float64())),
-            "nullable_elements": pa.array([[1, None, 3] if i % 2 else [] for i in range(n)], type=pa.list_(pa.int32())),
-        })
-        for version in ["1.0", "2.0"]:
-            path = tmp_path / f"nested_{version}.parquet"
-            pq.write_table(table, path, data_page_version=version, row_group_size=150)
-            check_roundtrip(run_fluxvla, path, table)
+def test_nested_layouts(tmp_path, run_fluxvla, seed):
+    rng = np.random.default_rng(seed)
+    n = 400
+    nested = [None if i % 17 == 0 else [None if j % 5 == 4 else rng.normal(size=rng.integers(0, 4)).tolist()
+                                        for j in range(rng.integers(0, 4))] for i in range(n)]
+    table = pa.table({
+        "list_of_lists": pa.array(nested, type=pa.list_(pa.list_(pa.float64()))),
+        "grid": pa.array([rng.normal(size=(2, 3)).astype(np.float32).tolist() for _ in range(n)],
+                         type=pa.list_(pa.list_(pa.float32(), 3), 2)),
+        "image": pa.array([None if i % 11 == 0 else {"bytes": bytes([i % 256, 1, 2]), "path": f"frame_{i:06d}.png"}
+                           for i in range(n)], type=pa.struct([("bytes", pa.binary()), ("path", pa.string())])),
+        "list_of_struct": pa.array([[{"a": j, "b": str(j)} for j in range(i % 3)] for i in range(n)],
+                                   type=pa.list_(pa.struct([("a", pa.int64()), ("b", pa.string())]))),
+        "mapping": pa.array([[(f"k{j}", float(j)) for j in range(i % 4)] if i % 9 else None for i in range(n)],
+                            type=pa.map_(pa.string(), pa.float64())),
+        "nullable_elements": pa.array([[1, None, 3] if i % 2 else [] for i in range(n)], type=pa.list_(pa.int32())),
+    })
+    for version in ["1.0", "2.0"]:
+        path = tmp_path / f"nested_{version}.parquet"
+        pq.write_table(table, path, data_page_version=version, row_group_size=150)
+        check_roundtrip(run_fluxvla, path, table)
 
 
 def test_float16_and_special_floats(tmp_path, run_fluxvla):
@@ -212,34 +182,30 @@ def test_float16_and_special_floats(tmp_path, run_fluxvla):
     check_roundtrip(run_fluxvla, path, table)
 
 
-def test_many_row_groups_and_empty_ones(tmp_path, run_fluxvla):
-    seed = seed_or_env(11)
-    with seed_trace(seed):
-        table = rng_table(seed=seed, n=1000)
-        path = tmp_path / "many.parquet"
-        pq.write_table(table, path, row_group_size=37)
-        ours = check_roundtrip(run_fluxvla, path, table)
-        assert len(ours["row_groups"]) == math.ceil(1000 / 37)
-        empty = tmp_path / "empty.parquet"
-        pq.write_table(table.slice(0, 0), empty)
-        assert inspect(run_fluxvla, empty)["num_rows"] == 0
+def test_many_row_groups_and_empty_ones(tmp_path, run_fluxvla, seed):
+    table = rng_table(seed=seed, n=1000)
+    path = tmp_path / "many.parquet"
+    pq.write_table(table, path, row_group_size=37)
+    ours = check_roundtrip(run_fluxvla, path, table)
+    assert len(ours["row_groups"]) == math.ceil(1000 / 37)
+    empty = tmp_path / "empty.parquet"
+    pq.write_table(table.slice(0, 0), empty)
+    assert inspect(run_fluxvla, empty)["num_rows"] == 0
 
 
-def test_statistics_and_key_value_metadata(tmp_path, run_fluxvla):
-    seed = seed_or_env(5)
-    with seed_trace(seed):
-        table = rng_table(seed=seed, n=500, nulls=False).replace_schema_metadata({"huggingface": json.dumps({"info": {}})})
-        path = tmp_path / "stats.parquet"
-        pq.write_table(table, path, row_group_size=250)
-        ours = inspect(run_fluxvla, path, rows=0)
-        assert json.loads(ours["key_value_metadata"]["huggingface"]) == {"info": {}}
-        meta = pq.ParquetFile(path).metadata
-        names = [c["name"] for c in ours["columns"]]
-        for g, group in enumerate(ours["row_groups"]):
-            for c, chunk in enumerate(group["columns"]):
-                theirs = meta.row_group(g).column(names.index(chunk["column"])).statistics
-                if chunk["column"] in ("index", "episode_index", "i32"):
-                    assert int(chunk["statistics"]["min"]) == theirs.min
-                    assert int(chunk["statistics"]["max"]) == theirs.max
-                if chunk["column"] == "task":
-                    assert chunk["statistics"]["min"] == theirs.min and chunk["statistics"]["max"] == theirs.max
+def test_statistics_and_key_value_metadata(tmp_path, run_fluxvla, seed):
+    table = rng_table(seed=seed, n=500, nulls=False).replace_schema_metadata({"huggingface": json.dumps({"info": {}})})
+    path = tmp_path / "stats.parquet"
+    pq.write_table(table, path, row_group_size=250)
+    ours = inspect(run_fluxvla, path, rows=0)
+    assert json.loads(ours["key_value_metadata"]["huggingface"]) == {"info": {}}
+    meta = pq.ParquetFile(path).metadata
+    names = [c["name"] for c in ours["columns"]]
+    for g, group in enumerate(ours["row_groups"]):
+        for c, chunk in enumerate(group["columns"]):
+            theirs = meta.row_group(g).column(names.index(chunk["column"])).statistics
+            if chunk["column"] in ("index", "episode_index", "i32"):
+                assert int(chunk["statistics"]["min"]) == theirs.min
+                assert int(chunk["statistics"]["max"]) == theirs.max
+            if chunk["column"] == "task":
+                assert chunk["statistics"]["min"] == theirs.min and chunk["statistics"]["max"] == theirs.max
