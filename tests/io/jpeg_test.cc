@@ -141,7 +141,7 @@ TEST_F(JpegTest, RandomCorruptionDecodesConsistentlyOrIsANamedFormatError) {
   FLUXVLA_TEST_SEED_SCOPE(seed, 7);
   std::mt19937_64 rng(seed);
   const std::string good = encode_jpeg(smooth_image(32, 32), {.quality = 80});
-  const int trials = testing::test_repeat(250);
+  const int trials = testing::test_repeat(500);
   int both = 0, lenient_only = 0, neither = 0, empty_images = 0;
   for (int trial = 0; trial < trials; ++trial) {
     SCOPED_TRACE("trial " + std::to_string(trial));
