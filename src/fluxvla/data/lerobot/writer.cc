@@ -486,71 +486,112 @@ void LeRobotDatasetWriter::clear_episode() {
   frames_ = 0;
 }
 
-int64_t LeRobotDatasetWriter::save_episode() {
-  if (frames_ == 0) throw InvalidArgument("save_episode: the episode has no frames");
-  const int64_t ep = static_cast<int64_t>(episodes_.size());
-  const int64_t n = static_cast<int64_t>(frames_);
-  const bool v21 = options_.version == FormatVersion::kV21;
-  const int64_t from = episodes_.empty() ? 0 : episodes_.back().to_index;
+namespace {
 
-  std::vector<std::string> tasks = tasks_;
-  std::vector<int64_t> task_index(n);
-  std::vector<std::string> episode_tasks;
-  for (int64_t r = 0; r < n; ++r) {
-    auto it = std::find(tasks.begin(), tasks.end(), frame_tasks_[r]);
-    if (it == tasks.end()) it = tasks.insert(tasks.end(), frame_tasks_[r]);
-    task_index[r] = it - tasks.begin();
-    if (std::find(episode_tasks.begin(), episode_tasks.end(), frame_tasks_[r]) == episode_tasks.end()) {
-      episode_tasks.push_back(frame_tasks_[r]);
-    }
-  }
-
-  Episode e;
-  e.episode_index = ep;
-  e.length = n;
-  e.tasks = episode_tasks;
-  e.from_index = from;
-  e.to_index = from + n;
-  DatasetStats stats;
-  const bool quantiles = !v21;
-
-  // Data file: user features (cameras excluded) then the defaults.
+// The columns of one Parquet file as they are assembled: specs[i] describes inputs[i].
+struct ColumnSet {
   std::vector<ColumnSpec> specs;
   std::vector<ColumnInput> inputs;
-  for (size_t i = 0; i < user_features_.size(); ++i) {
-    const FeatureSpec& f = user_features_[i];
+  void add(ColumnSpec spec, ColumnInput input) {
+    specs.push_back(std::move(spec));
+    inputs.push_back(std::move(input));
+  }
+};
+
+template <typename T>
+ColumnInput values_input(const std::vector<T>& values) {
+  ColumnInput in;
+  in.values = Array::from_vector(values, {static_cast<int64_t>(values.size())});
+  return in;
+}
+
+// An episode's tasks: the dataset's task table extended by the tasks it meets first in this
+// episode, each frame's index into that table, and the episode's distinct tasks in order.
+struct EpisodeTasks {
+  std::vector<std::string> table;
+  std::vector<int64_t> task_index;
+  std::vector<std::string> episode_tasks;
+};
+
+EpisodeTasks assign_tasks(std::vector<std::string> table, const std::vector<std::string>& frame_tasks) {
+  EpisodeTasks out;
+  out.table = std::move(table);
+  out.task_index.resize(frame_tasks.size());
+  for (size_t r = 0; r < frame_tasks.size(); ++r) {
+    auto it = std::find(out.table.begin(), out.table.end(), frame_tasks[r]);
+    if (it == out.table.end()) it = out.table.insert(out.table.end(), frame_tasks[r]);
+    out.task_index[r] = it - out.table.begin();
+    if (std::find(out.episode_tasks.begin(), out.episode_tasks.end(), frame_tasks[r]) ==
+        out.episode_tasks.end()) {
+      out.episode_tasks.push_back(frame_tasks[r]);
+    }
+  }
+  return out;
+}
+
+// Each frame of an image feature as a PNG file in the {bytes, path} struct, as HF datasets stores
+// images.
+ColumnInput png_column(const FeatureSpec& f, const std::vector<uint8_t>& frames, int64_t n) {
+  ColumnInput in;
+  const size_t frame_bytes = frames.size() / static_cast<size_t>(n);
+  for (int64_t r = 0; r < n; ++r) {
+    const Array img = Array::borrow_readonly(frames.data() + r * frame_bytes, DType::kUInt8, f.shape);
+    in.strings.push_back(io::encode_png(img));
+    in.paths.push_back(fmt::format("frame_{:06d}.png", r));
+  }
+  return in;
+}
+
+// A numeric feature's n values as [n] or [n, shape...], and their statistics in *stats (per
+// element, in the feature's shape when that is 2-D or more).
+ColumnInput numeric_column(const FeatureSpec& f, const std::vector<uint8_t>& bytes, int64_t n, bool quantiles,
+                           FeatureStats* stats) {
+  ColumnInput in;
+  const DType dtype = *f.numeric_dtype();
+  Shape shape{n};
+  if (f.shape != Shape{1}) shape.insert(shape.end(), f.shape.begin(), f.shape.end());
+  in.values = Array::zeros(dtype, shape);
+  std::memcpy(in.values.raw_mutable(), bytes.data(), bytes.size());
+  const int64_t dim = shape_numel(f.shape);
+  std::vector<double> values(n * dim);
+  for (int64_t k = 0; k < n * dim; ++k) values[k] = in.values.value_as_double(k);
+  *stats = compute_feature_stats(values, n, dim, quantiles);
+  if (f.shape.size() >= 2) stats->shape = f.shape;
+  return in;
+}
+
+// The data file's columns of the user features, in feature order (video cameras are stored as
+// mp4s instead), and the statistics of each numeric one.
+ColumnSet user_columns(const std::vector<FeatureSpec>& features,
+                       const std::vector<std::vector<uint8_t>>& columns,
+                       const std::vector<std::vector<std::string>>& string_columns, int64_t n, bool quantiles,
+                       DatasetStats* stats) {
+  ColumnSet out;
+  for (size_t i = 0; i < features.size(); ++i) {
+    const FeatureSpec& f = features[i];
     if (f.is_video()) continue;
-    specs.push_back(column_spec(f));
     ColumnInput in;
     if (f.is_image()) {
-      // Each frame as a PNG file in the {bytes, path} struct, as HF datasets stores images.
-      const size_t frame_bytes = columns_[i].size() / static_cast<size_t>(n);
-      for (int64_t r = 0; r < n; ++r) {
-        const Array img =
-            Array::borrow_readonly(columns_[i].data() + r * frame_bytes, DType::kUInt8, f.shape);
-        in.strings.push_back(io::encode_png(img));
-        in.paths.push_back(fmt::format("frame_{:06d}.png", r));
-      }
+      in = png_column(f, columns[i], n);
     } else if (f.dtype == "string") {
-      in.strings = string_columns_[i];
+      in.strings = string_columns[i];
     } else {
-      const DType dtype = *f.numeric_dtype();
-      Shape shape{n};
-      if (f.shape != Shape{1}) shape.insert(shape.end(), f.shape.begin(), f.shape.end());
-      in.values = Array::zeros(dtype, shape);
-      std::memcpy(in.values.raw_mutable(), columns_[i].data(), columns_[i].size());
-      const int64_t dim = shape_numel(f.shape);
-      std::vector<double> values(n * dim);
-      for (int64_t k = 0; k < n * dim; ++k) values[k] = in.values.value_as_double(k);
-      stats[f.key] = compute_feature_stats(values, n, dim, quantiles);
-      if (f.shape.size() >= 2) stats[f.key].shape = f.shape;  // per element, in the feature's shape
+      in = numeric_column(f, columns[i], n, quantiles, &(*stats)[f.key]);
     }
-    inputs.push_back(std::move(in));
+    out.add(column_spec(f), std::move(in));
   }
+  return out;
+}
+
+// The five default columns that follow the user's (timestamp = frame_index / fps, frame_index,
+// episode_index, index, task_index) and their statistics.
+void add_default_columns(int64_t ep, int64_t from, double fps, const std::vector<int64_t>& task_index,
+                         bool quantiles, ColumnSet* table, DatasetStats* stats) {
+  const int64_t n = static_cast<int64_t>(task_index.size());
   std::vector<float> timestamp(n);
   std::vector<int64_t> frame_index(n), episode_index(n, ep), index(n);
   for (int64_t r = 0; r < n; ++r) {
-    timestamp[r] = static_cast<float>(static_cast<double>(r) / options_.fps);
+    timestamp[r] = static_cast<float>(static_cast<double>(r) / fps);
     frame_index[r] = r;
     index[r] = from + r;
   }
@@ -560,377 +601,530 @@ int64_t LeRobotDatasetWriter::save_episode() {
                                                     {"index", Array::from_vector(index, {n})},
                                                     {"task_index", Array::from_vector(task_index, {n})}};
   for (const auto& [key, values] : defaults) {
-    specs.push_back(column_spec(default_feature(key)));
     ColumnInput in;
     in.values = values;
     std::vector<double> v(n);
     for (int64_t k = 0; k < n; ++k) v[k] = values.value_as_double(k);
-    stats[key] = compute_feature_stats(v, n, 1, quantiles);
-    inputs.push_back(std::move(in));
+    (*stats)[key] = compute_feature_stats(v, n, 1, quantiles);
+    table->add(column_spec(default_feature(key)), std::move(in));
   }
-  io::parquet::WriterOptions parquet;
-  parquet.key_value_metadata.push_back(
+}
+
+// The data file's Parquet options: LeRobot's `huggingface` schema metadata.
+io::parquet::WriterOptions data_file_options(const std::vector<ColumnSpec>& specs) {
+  io::parquet::WriterOptions options;
+  options.key_value_metadata.push_back(
       {"huggingface", io::parquet::ParquetWriter::huggingface_metadata(specs)});
-  // v2.1 writes each file under its final name (one per episode, named by it: a file of an
-  // uncommitted episode is never referenced). v3.0 stages the episode's files, then appends them
-  // to the current files or starts new ones; see the crash-safety argument in the header.
-  FileTransaction tx(root_ / ".staging");
-  EpisodeFiles files;
-  FileCursor data_next = data_cursor_;
-  std::map<std::string, FileCursor> video_next = video_cursors_;
-  auto file_name = [&](const std::string& pattern, const FileCursor& c, const std::string& key) {
-    return fs::path(expand_template(pattern,
-                                    key.empty() ? std::map<std::string, std::string>{}
-                                                : std::map<std::string, std::string>{{"video_key", key}},
-                                    {{"chunk_index", c.chunk}, {"file_index", c.file}}, pattern));
-  };
-  // May `c` take `add_bytes` more? LeRobot's rule: start a new file when current + added >= limit.
-  auto fits = [&](const FileCursor& c, const fs::path& current, double add_bytes, double limit_mb) {
-    if (c.file < 0 || c.committed < 0) return false;
-    return static_cast<double>(fs::file_size(current)) + add_bytes < limit_mb * kBytesPerMb;
-  };
-  {
-    const fs::path data_path =
-        v21 ? root_ / expand_template(info_.data_path, {}, path_fields(ep), "data_path")
-            : tx.temp(fmt::format("episode-{:06d}.parquet", ep));
-    fs::create_directories(data_path.parent_path());
-    io::parquet::ParquetWriter writer(data_path.string(), specs, parquet);
-    const int64_t group = v21 ? options_.row_group_size : n;  // v3.0: one row group per episode
-    for (int64_t start = 0; start < n; start += group) {
-      const int64_t end = std::min(n, start + group);
-      std::vector<ColumnInput> part;
-      for (size_t c = 0; c < specs.size(); ++c) {
-        ColumnInput in;
-        if (specs[c].kind == ColumnSpec::Kind::kString || specs[c].kind == ColumnSpec::Kind::kImage) {
-          in.strings.assign(inputs[c].strings.begin() + start, inputs[c].strings.begin() + end);
-          if (specs[c].kind == ColumnSpec::Kind::kImage) {
-            in.paths.assign(inputs[c].paths.begin() + start, inputs[c].paths.begin() + end);
-          }
-        } else {
-          in.values = inputs[c].values.slice(start, end);
+  return options;
+}
+
+// Writes the n rows of `table` to `path` in row groups of `group` rows.
+void write_row_groups(const fs::path& path, const ColumnSet& table, const io::parquet::WriterOptions& options,
+                      int64_t n, int64_t group) {
+  fs::create_directories(path.parent_path());
+  io::parquet::ParquetWriter writer(path.string(), table.specs, options);
+  for (int64_t start = 0; start < n; start += group) {
+    const int64_t end = std::min(n, start + group);
+    std::vector<ColumnInput> part;
+    for (size_t c = 0; c < table.specs.size(); ++c) {
+      const ColumnInput& all = table.inputs[c];
+      ColumnInput in;
+      if (table.specs[c].kind == ColumnSpec::Kind::kString ||
+          table.specs[c].kind == ColumnSpec::Kind::kImage) {
+        in.strings.assign(all.strings.begin() + start, all.strings.begin() + end);
+        if (table.specs[c].kind == ColumnSpec::Kind::kImage) {
+          in.paths.assign(all.paths.begin() + start, all.paths.begin() + end);
         }
-        part.push_back(std::move(in));
-      }
-      writer.write_row_group(part);
-    }
-    writer.close();
-    if (v21) {
-      e.data_file = expand_template(info_.data_path, {}, path_fields(ep), "data_path");
-    } else {
-      step("data_staged");
-      const fs::path current = root_ / file_name(info_.data_path, data_cursor_, "");
-      if (fits(data_cursor_, current, static_cast<double>(fs::file_size(data_path)),
-               options_.data_files_size_in_mb)) {
-        with_context(fmt::format("appending episode {} to {}", ep, current.string()), [&] {
-          const auto old_file = io::parquet::ParquetReader::open(current.string());
-          const auto new_file = io::parquet::ParquetReader::open(data_path.string());
-          if (old_file->num_row_groups() < data_cursor_.committed) {
-            throw FormatError(fmt::format("{}: has {} row groups, the committed episodes in it need {}",
-                                          current.string(), old_file->num_row_groups(),
-                                          data_cursor_.committed));
-          }
-          std::vector<int> committed(static_cast<size_t>(data_cursor_.committed));
-          for (size_t g = 0; g < committed.size(); ++g) committed[g] = static_cast<int>(g);
-          tx.will_replace(current);
-          io::parquet::ParquetWriter combined(current.string(), specs, parquet);
-          combined.copy_row_groups(*old_file, committed);  // only committed groups: never a stale tail
-          combined.copy_row_groups(*new_file, {0});
-          combined.close();
-        });
-        data_next.committed += 1;
       } else {
-        data_next = next_file(data_cursor_);
-        data_next.committed = 1;
-        const fs::path target = root_ / file_name(info_.data_path, data_next, "");
-        fs::create_directories(target.parent_path());
-        tx.will_create(target);
-        io::publish_file_atomically(data_path, target);
+        in.values = all.values.slice(start, end);
       }
-      e.data_file = file_name(info_.data_path, data_next, "");
-      files.data_chunk = data_next.chunk;
-      files.data_file = data_next.file;
-      step("data_published");
+      part.push_back(std::move(in));
     }
+    writer.write_row_group(part);
+  }
+  writer.close();
+}
+
+// A camera's buffered frames as uint8 [n, H, W, 3].
+Array camera_frames(const FeatureSpec& f, const std::vector<uint8_t>& bytes, int64_t n) {
+  Array frames = Array::zeros(DType::kUInt8, {n, f.shape[0], f.shape[1], 3});
+  std::memcpy(frames.raw_mutable(), bytes.data(), bytes.size());
+  return frames;
+}
+
+// Camera statistics as LeRobot computes them: per channel, values / 255, over its evenly spaced
+// frame sample; shape [3, 1, 1], count = the number of frames sampled.
+FeatureStats camera_stats(const Array& frames, bool quantiles) {
+  const std::vector<int64_t> sample = sample_indices(frames.dim(0));
+  const int64_t pixels = frames.dim(1) * frames.dim(2);
+  std::vector<double> values(sample.size() * pixels * 3);
+  const uint8_t* data = static_cast<const uint8_t*>(frames.raw());
+  size_t k = 0;
+  for (const int64_t s : sample) {
+    for (int64_t p = 0; p < pixels * 3; ++p) values[k++] = data[s * pixels * 3 + p] / 255.0;
+  }
+  FeatureStats cam =
+      compute_feature_stats(values, static_cast<int64_t>(sample.size() * pixels), 3, quantiles);
+  cam.shape = {3, 1, 1};
+  cam.values["count"] = {static_cast<double>(sample.size())};
+  return cam;
+}
+
+}  // namespace
+
+// Steps 1-3 of save_episode() (the commit protocol in writer.h): writes the episode's data
+// parquet and camera mp4s (v3.0: staged, then appended to the current file or published as the
+// next one; v2.1: in place under names only this episode uses), recording in a FileTransaction
+// what to undo. It advances copies of the writer's file cursors and fills in the episode's file
+// locations; the writer itself changes only when save_episode() commits them.
+class LeRobotDatasetWriter::EpisodeSave {
+ public:
+  EpisodeSave(const LeRobotDatasetWriter& writer, Episode* episode)
+      : w_(writer),
+        e_(episode),
+        n_(episode->length),
+        v21_(writer.options_.version == FormatVersion::kV21),
+        tx_(writer.root_ / ".staging"),
+        data_next_(writer.data_cursor_),
+        video_next_(writer.video_cursors_) {}
+
+  // Steps 1-2: the data file.
+  void write_data(const ColumnSet& table) {
+    const io::parquet::WriterOptions parquet = data_file_options(table.specs);
+    const int64_t ep = e_->episode_index;
+    if (v21_) {
+      const std::string relative = expand_template(w_.info_.data_path, {}, w_.path_fields(ep), "data_path");
+      write_row_groups(w_.root_ / relative, table, parquet, n_, w_.options_.row_group_size);
+      e_->data_file = relative;
+      return;
+    }
+    const fs::path staged = tx_.temp(fmt::format("episode-{:06d}.parquet", ep));
+    write_row_groups(staged, table, parquet, n_, n_);  // v3.0: one row group per episode
+    w_.step("data_staged");
+    const FileCursor& current_cursor = w_.data_cursor_;
+    const fs::path current = w_.root_ / file_at(w_.info_.data_path, current_cursor, "");
+    if (fits(current_cursor, current, staged, w_.options_.data_files_size_in_mb)) {
+      with_context(fmt::format("appending episode {} to {}", ep, current.string()), [&] {
+        append_row_group(current, current_cursor.committed, staged, table.specs, parquet);
+      });
+      data_next_.committed += 1;
+    } else {
+      data_next_ = w_.next_file(current_cursor);
+      data_next_.committed = 1;
+      publish_new(staged, w_.root_ / file_at(w_.info_.data_path, data_next_, ""));
+    }
+    e_->data_file = file_at(w_.info_.data_path, data_next_, "");
+    files_.data_chunk = data_next_.chunk;
+    files_.data_file = data_next_.file;
+    w_.step("data_published");
   }
 
-  // Videos and camera statistics.
+  // Steps 1 and 3 for video camera `feature` (an index into user_features_): frames uint8
+  // [n, H, W, 3].
+  void write_video(size_t feature, const Array& frames) {
+    const FeatureSpec& f = w_.user_features_[feature];
+    const int64_t ep = e_->episode_index;
+    with_context(fmt::format("episode {} camera '{}'", ep, f.key), [&] {
+      CameraSegment seg;
+      seg.to_timestamp_s = static_cast<double>(n_) / w_.options_.fps;
+      if (v21_) {
+        seg.file =
+            expand_template(*w_.info_.video_path, {{"video_key", f.key}}, w_.path_fields(ep), "video_path");
+        fs::create_directories((w_.root_ / seg.file).parent_path());
+        io::encode_video(w_.root_ / seg.file, frames, w_.options_.video);
+        e_->videos[f.key] = seg;
+        return;
+      }
+      const fs::path staged = tx_.temp(fmt::format("episode-{:06d}-camera-{}.mp4", ep, feature));
+      io::encode_video(staged, frames, w_.options_.video);
+      const FileCursor current_cursor =
+          w_.video_cursors_.count(f.key) ? w_.video_cursors_.at(f.key) : FileCursor{};
+      FileCursor& c = video_next_[f.key];
+      const fs::path current = w_.root_ / file_at(*w_.info_.video_path, current_cursor, f.key);
+      if (fits(current_cursor, current, staged, w_.options_.video_files_size_in_mb)) {
+        const io::VideoSegment part = append_video(current, current_cursor.committed, staged);
+        // Frame j of the episode is at (offset + j) / fps in the file: from_timestamp is that
+        // offset, computed from integers.
+        seg.from_timestamp_s = part.from_timestamp_s;
+        seg.to_timestamp_s = part.to_timestamp_s;
+        c.committed += n_;
+      } else {
+        c = w_.next_file(current_cursor);
+        c.committed = n_;
+        publish_new(staged, w_.root_ / file_at(*w_.info_.video_path, c, f.key));
+      }
+      seg.file = file_at(*w_.info_.video_path, c, f.key);
+      files_.videos[f.key] = {c.chunk, c.file};
+      e_->videos[f.key] = seg;
+      w_.step("video_published:" + f.key);
+    });
+  }
+
+  const EpisodeFiles& files() const { return files_; }
+  const FileCursor& data_cursor() const { return data_next_; }
+  const std::map<std::string, FileCursor>& video_cursors() const { return video_next_; }
+  // The episode is committed (info.json counts it): keep the replaced and created files.
+  void commit() { tx_.commit(); }
+
+ private:
+  // The file of `pattern` at cursor `c` (relative to the root); `video_key` for video paths.
+  static fs::path file_at(const std::string& pattern, const FileCursor& c, const std::string& video_key) {
+    return fs::path(expand_template(pattern,
+                                    video_key.empty()
+                                        ? std::map<std::string, std::string>{}
+                                        : std::map<std::string, std::string>{{"video_key", video_key}},
+                                    {{"chunk_index", c.chunk}, {"file_index", c.file}}, pattern));
+  }
+  // May the file at `c` take the staged file? LeRobot's rule: start a new file when current +
+  // added >= limit. Files of imported episodes (committed < 0) are never appended to.
+  static bool fits(const FileCursor& c, const fs::path& current, const fs::path& staged, double limit_mb) {
+    if (c.file < 0 || c.committed < 0) return false;
+    return static_cast<double>(fs::file_size(current)) + static_cast<double>(fs::file_size(staged)) <
+           limit_mb * kBytesPerMb;
+  }
+  // A file no committed metadata names: published by rename, removed on rollback.
+  void publish_new(const fs::path& staged, const fs::path& target) {
+    fs::create_directories(target.parent_path());
+    tx_.will_create(target);
+    io::publish_file_atomically(staged, target);
+  }
+  // Step 2 when appending: `current` is rewritten as its first `committed` row groups (copied
+  // byte for byte, never a stale uncommitted tail) followed by the staged episode's row group.
+  void append_row_group(const fs::path& current, int64_t committed, const fs::path& staged,
+                        const std::vector<ColumnSpec>& specs, const io::parquet::WriterOptions& parquet) {
+    const auto old_file = io::parquet::ParquetReader::open(current.string());
+    const auto new_file = io::parquet::ParquetReader::open(staged.string());
+    if (old_file->num_row_groups() < committed) {
+      throw FormatError(fmt::format("{}: has {} row groups, the committed episodes in it need {}",
+                                    current.string(), old_file->num_row_groups(), committed));
+    }
+    std::vector<int> groups(static_cast<size_t>(committed));
+    for (size_t g = 0; g < groups.size(); ++g) groups[g] = static_cast<int>(g);
+    tx_.will_replace(current);
+    io::parquet::ParquetWriter combined(current.string(), specs, parquet);
+    combined.copy_row_groups(*old_file, groups);
+    combined.copy_row_groups(*new_file, {0});
+    combined.close();
+  }
+  // Step 3 when appending: the camera's current mp4 followed by the staged one (stream copy; the
+  // committed frames keep their pts). Returns the episode's segment in the new file.
+  io::VideoSegment append_video(const fs::path& current, int64_t committed_frames, const fs::path& staged) {
+    tx_.will_replace(current);
+    const std::vector<io::VideoSegment> parts = io::concat_videos({current, staged}, current);
+    if (parts[0].num_frames != committed_frames || parts[1].num_frames != n_) {
+      throw FormatError(
+          fmt::format("{}: held {} frames (the committed episodes have {}), the episode {} "
+                      "(expected {})",
+                      current.string(), parts[0].num_frames, committed_frames, parts[1].num_frames, n_));
+    }
+    return parts[1];
+  }
+
+  const LeRobotDatasetWriter& w_;
+  Episode* e_;
+  const int64_t n_;
+  const bool v21_;
+  FileTransaction tx_;
+  EpisodeFiles files_;
+  FileCursor data_next_;
+  std::map<std::string, FileCursor> video_next_;
+};
+
+int64_t LeRobotDatasetWriter::save_episode() {
+  if (frames_ == 0) throw InvalidArgument("save_episode: the episode has no frames");
+  const int64_t ep = static_cast<int64_t>(episodes_.size());
+  const int64_t n = static_cast<int64_t>(frames_);
+  const bool quantiles = options_.version != FormatVersion::kV21;  // v3.0 adds q01 .. q99
+  EpisodeTasks tasks = assign_tasks(tasks_, frame_tasks_);
+  Episode e;
+  e.episode_index = ep;
+  e.length = n;
+  e.tasks = tasks.episode_tasks;
+  e.from_index = episodes_.empty() ? 0 : episodes_.back().to_index;
+  e.to_index = e.from_index + n;
+
+  // The data file's columns (user features but video cameras, then the defaults), with statistics.
+  DatasetStats stats;
+  ColumnSet table = user_columns(user_features_, columns_, string_columns_, n, quantiles, &stats);
+  add_default_columns(ep, e.from_index, options_.fps, tasks.task_index, quantiles, &table, &stats);
+
+  // Protocol steps 1-3: the files (see the header), then the camera statistics.
+  EpisodeSave save(*this, &e);
+  save.write_data(table);
   for (size_t i = 0; i < user_features_.size(); ++i) {
     const FeatureSpec& f = user_features_[i];
     if (!f.is_camera()) continue;
-    Array frames = Array::zeros(DType::kUInt8, {n, f.shape[0], f.shape[1], 3});
-    std::memcpy(frames.raw_mutable(), columns_[i].data(), columns_[i].size());
-    if (f.is_video()) {
-      with_context(fmt::format("episode {} camera '{}'", ep, f.key), [&] {
-        CameraSegment seg;
-        seg.to_timestamp_s = static_cast<double>(n) / options_.fps;
-        if (v21) {
-          seg.file =
-              expand_template(*info_.video_path, {{"video_key", f.key}}, path_fields(ep), "video_path");
-          fs::create_directories((root_ / seg.file).parent_path());
-          io::encode_video(root_ / seg.file, frames, options_.video);
-          e.videos[f.key] = seg;
-          return;
-        }
-        const fs::path staged = tx.temp(fmt::format("episode-{:06d}-camera-{}.mp4", ep, i));
-        io::encode_video(staged, frames, options_.video);
-        const FileCursor current_cursor =
-            video_cursors_.count(f.key) ? video_cursors_.at(f.key) : FileCursor{};
-        FileCursor& c = video_next[f.key];
-        const fs::path current = root_ / file_name(*info_.video_path, current_cursor, f.key);
-        if (fits(current_cursor, current, static_cast<double>(fs::file_size(staged)),
-                 options_.video_files_size_in_mb)) {
-          tx.will_replace(current);
-          const std::vector<io::VideoSegment> parts = io::concat_videos({current, staged}, current);
-          if (parts[0].num_frames != current_cursor.committed || parts[1].num_frames != n) {
-            throw FormatError(fmt::format(
-                "{}: held {} frames (the committed episodes have {}), the episode {} "
-                "(expected {})",
-                current.string(), parts[0].num_frames, current_cursor.committed, parts[1].num_frames, n));
-          }
-          // Frame j of the episode is at (offset + j) / fps in the file: from_timestamp is that
-          // offset, computed from integers.
-          seg.from_timestamp_s = parts[1].from_timestamp_s;
-          seg.to_timestamp_s = parts[1].to_timestamp_s;
-          c.committed += n;
-        } else {
-          c = next_file(current_cursor);
-          c.committed = n;
-          const fs::path target = root_ / file_name(*info_.video_path, c, f.key);
-          fs::create_directories(target.parent_path());
-          tx.will_create(target);
-          io::publish_file_atomically(staged, target);
-        }
-        seg.file = file_name(*info_.video_path, c, f.key);
-        files.videos[f.key] = {c.chunk, c.file};
-        e.videos[f.key] = seg;
-        step("video_published:" + f.key);
-      });
-    }
-    // Per channel over the sampled frames, values / 255.
-    const std::vector<int64_t> sample = sample_indices(n);
-    const int64_t pixels = f.shape[0] * f.shape[1];
-    std::vector<double> values(sample.size() * pixels * 3);
-    const uint8_t* data = static_cast<const uint8_t*>(frames.raw());
-    size_t k = 0;
-    for (const int64_t s : sample) {
-      for (int64_t p = 0; p < pixels * 3; ++p) values[k++] = data[s * pixels * 3 + p] / 255.0;
-    }
-    FeatureStats cam =
-        compute_feature_stats(values, static_cast<int64_t>(sample.size() * pixels), 3, quantiles);
-    cam.shape = {3, 1, 1};
-    cam.values["count"] = {static_cast<double>(sample.size())};
-    stats[f.key] = cam;
+    const Array frames = camera_frames(f, columns_[i], n);
+    if (f.is_video()) save.write_video(i, frames);
+    stats[f.key] = camera_stats(frames, quantiles);
   }
 
-  commit_episode(std::move(e), std::move(files), std::move(stats), std::move(tasks));
-  data_cursor_ = data_next;
-  video_cursors_ = video_next;
-  tx.commit();
+  // Steps 4-5: the metadata, info.json last (commit_episode restores the in-memory state if it
+  // throws; `save` then rolls the files back).
+  commit_episode(std::move(e), save.files(), std::move(stats), std::move(tasks.table));
+  data_cursor_ = save.data_cursor();
+  video_cursors_ = save.video_cursors();
+  save.commit();
   step("committed");
   clear_episode();
   return ep;
 }
 
-void LeRobotDatasetWriter::write_metadata(bool with_steps) {
-  const int64_t frames = episodes_.empty() ? 0 : episodes_.back().to_index;
-  const bool v21 = options_.version == FormatVersion::kV21;
-  const fs::path meta = root_ / "meta";
-  if (v21) {
-    std::string tasks, episodes, stats;
-    for (size_t t = 0; t < tasks_.size(); ++t)
-      tasks += json{{"task_index", t}, {"task", tasks_[t]}}.dump() + "\n";
-    for (size_t i = 0; i < episodes_.size(); ++i) {
-      const Episode& e = episodes_[i];
-      episodes +=
-          json{{"episode_index", e.episode_index}, {"tasks", e.tasks}, {"length", e.length}}.dump() + "\n";
-      json s = json::object();
-      for (const auto& [key, f] : episode_stats_[i]) s[key] = stats_json(f);
-      stats += json{{"episode_index", e.episode_index}, {"stats", s}}.dump() + "\n";
+namespace {
+
+// v2.1's metadata tables: meta/tasks.jsonl, episodes.jsonl and episodes_stats.jsonl.
+void write_v21_tables(const fs::path& meta, const std::vector<std::string>& task_table,
+                      const std::vector<Episode>& episodes, const std::vector<DatasetStats>& episode_stats) {
+  std::string tasks, episode_lines, stats;
+  for (size_t t = 0; t < task_table.size(); ++t) {
+    tasks += json{{"task_index", t}, {"task", task_table[t]}}.dump() + "\n";
+  }
+  for (size_t i = 0; i < episodes.size(); ++i) {
+    const Episode& e = episodes[i];
+    episode_lines +=
+        json{{"episode_index", e.episode_index}, {"tasks", e.tasks}, {"length", e.length}}.dump() + "\n";
+    json s = json::object();
+    for (const auto& [key, f] : episode_stats[i]) s[key] = stats_json(f);
+    stats += json{{"episode_index", e.episode_index}, {"stats", s}}.dump() + "\n";
+  }
+  write_text(meta / "tasks.jsonl", tasks);
+  write_text(meta / "episodes.jsonl", episode_lines);
+  write_text(meta / "episodes_stats.jsonl", stats);
+}
+
+// v3.0's meta/tasks.parquet: task, task_index.
+void write_tasks_parquet(const fs::path& path, const std::vector<std::string>& tasks) {
+  std::vector<ColumnSpec> specs = {{"task", ColumnSpec::Kind::kString},
+                                   {"task_index", ColumnSpec::Kind::kScalar, DType::kInt64}};
+  ColumnInput names, indices;
+  names.strings = tasks;
+  std::vector<int64_t> idx(tasks.size());
+  for (size_t t = 0; t < idx.size(); ++t) idx[t] = static_cast<int64_t>(t);
+  indices.values = Array::from_vector(idx, {static_cast<int64_t>(idx.size())});
+  io::parquet::ParquetWriter writer(path.string(), specs);
+  writer.write_row_group({names, indices});
+  writer.close();
+}
+
+// The episode table's leading columns: index, tasks, length, data file, global frame range.
+ColumnSet episode_columns(const std::vector<Episode>& episodes, const std::vector<int64_t>& data_chunk,
+                          const std::vector<int64_t>& data_file) {
+  const int64_t n = static_cast<int64_t>(episodes.size());
+  std::vector<int64_t> ep(n), len(n), from(n), to(n);
+  ColumnInput tasks;
+  std::vector<int64_t> task_offsets{0};
+  for (int64_t i = 0; i < n; ++i) {
+    const Episode& e = episodes[i];
+    ep[i] = e.episode_index;
+    len[i] = e.length;
+    from[i] = e.from_index;
+    to[i] = e.to_index;
+    tasks.strings.insert(tasks.strings.end(), e.tasks.begin(), e.tasks.end());
+    task_offsets.push_back(static_cast<int64_t>(tasks.strings.size()));
+  }
+  tasks.offsets = Array::from_vector(task_offsets, {n + 1});
+  ColumnSet out;
+  out.add({"episode_index", ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(ep));
+  out.add({"tasks", ColumnSpec::Kind::kStringList}, std::move(tasks));
+  out.add({"length", ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(len));
+  out.add({"data/chunk_index", ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(data_chunk));
+  out.add({"data/file_index", ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(data_file));
+  out.add({"dataset_from_index", ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(from));
+  out.add({"dataset_to_index", ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(to));
+  return out;
+}
+
+// A camera's columns of the episode table: its mp4's (chunk, file) per episode and the episode's
+// time range in it.
+void add_video_columns(const std::string& key, const std::vector<Episode>& episodes,
+                       const std::vector<std::pair<int64_t, int64_t>>& files, ColumnSet* table) {
+  const size_t n = episodes.size();
+  std::vector<double> t0(n), t1(n);
+  std::vector<int64_t> vchunk(n), vfile(n);
+  for (size_t i = 0; i < n; ++i) {
+    t0[i] = episodes[i].videos.at(key).from_timestamp_s;
+    t1[i] = episodes[i].videos.at(key).to_timestamp_s;
+    std::tie(vchunk[i], vfile[i]) = files[i];
+  }
+  const std::string p = "videos/" + key + "/";
+  table->add({p + "chunk_index", ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(vchunk));
+  table->add({p + "file_index", ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(vfile));
+  table->add({p + "from_timestamp", ColumnSpec::Kind::kScalar, DType::kFloat64}, values_input(t0));
+  table->add({p + "to_timestamp", ColumnSpec::Kind::kScalar, DType::kFloat64}, values_input(t1));
+}
+
+// Per episode, the statistics of one feature when they include the statistic being stored;
+// nullptr where an episode has none (a null row).
+using StatRows = std::vector<const FeatureStats*>;
+
+// count: one int64 per episode that has it; null rows hold no element.
+ColumnInput count_list_column(const StatRows& rows) {
+  std::vector<int64_t> kept, offsets{0};
+  for (const FeatureStats* row : rows) {
+    if (row != nullptr) kept.push_back(static_cast<int64_t>(std::llround(row->get("count").at(0))));
+    offsets.push_back(static_cast<int64_t>(kept.size()));
+  }
+  ColumnInput col;
+  col.values = Array::from_vector(kept, {static_cast<int64_t>(kept.size())});
+  col.offsets = Array::from_vector(offsets, {static_cast<int64_t>(rows.size()) + 1});
+  return col;
+}
+
+// Every row in `shape` (images [3, 1, 1]): values [n, shape...], null rows as zero placeholders.
+ColumnInput nested_list_column(const StatRows& rows, const std::string& stat, const Shape& shape) {
+  std::vector<double> flat;
+  for (const FeatureStats* row : rows) {
+    if (row != nullptr) {
+      const std::vector<double>& v = row->get(stat);
+      flat.insert(flat.end(), v.begin(), v.end());
+    } else {
+      flat.insert(flat.end(), static_cast<size_t>(shape_numel(shape)), 0.0);  // placeholder of a null row
     }
-    write_text(meta / "tasks.jsonl", tasks);
-    write_text(meta / "episodes.jsonl", episodes);
-    write_text(meta / "episodes_stats.jsonl", stats);
+  }
+  Shape full{static_cast<int64_t>(rows.size())};
+  full.insert(full.end(), shape.begin(), shape.end());
+  ColumnInput col;
+  col.values = Array::from_vector(flat, full);
+  return col;
+}
+
+// Flat list<double> rows of any lengths; null rows hold no element.
+ColumnInput flat_list_column(const StatRows& rows, const std::string& stat) {
+  std::vector<double> flat;
+  std::vector<int64_t> offsets{0};
+  for (const FeatureStats* row : rows) {
+    if (row != nullptr) {
+      const std::vector<double>& v = row->get(stat);
+      flat.insert(flat.end(), v.begin(), v.end());
+    }
+    offsets.push_back(static_cast<int64_t>(flat.size()));
+  }
+  ColumnInput col;
+  col.values = Array::from_vector(flat, {static_cast<int64_t>(flat.size())});
+  col.offsets = Array::from_vector(offsets, {static_cast<int64_t>(rows.size()) + 1});
+  return col;
+}
+
+// The episode table's stats/<key>/<stat> column (list<double>; count list<int64>), one row per
+// episode and null where an episode lacks the statistic; nothing when no episode has it. Stored
+// nested when every episode that has it has it in one multi-dimensional shape (LeRobot writes
+// image statistics as [3, 1, 1]), else as flat lists.
+void add_stats_column(const std::string& key, const std::string& stat,
+                      const std::vector<DatasetStats>& episode_stats, ColumnSet* table) {
+  const int64_t n = static_cast<int64_t>(episode_stats.size());
+  StatRows rows(static_cast<size_t>(n), nullptr);
+  const FeatureStats* first = nullptr;
+  for (int64_t i = 0; i < n; ++i) {
+    const auto it = episode_stats[i].find(key);
+    if (it == episode_stats[i].end() || !it->second.has(stat)) continue;
+    rows[i] = &it->second;
+    if (first == nullptr) first = rows[i];
+  }
+  if (first == nullptr) return;
+  const bool is_count = stat == "count";
+  ColumnSpec spec{"stats/" + key + "/" + stat, ColumnSpec::Kind::kList,
+                  is_count ? DType::kInt64 : DType::kFloat64};
+  ColumnInput col;
+  if (is_count) {
+    col = count_list_column(rows);
   } else {
-    {
-      std::vector<ColumnSpec> specs = {{"task", ColumnSpec::Kind::kString},
-                                       {"task_index", ColumnSpec::Kind::kScalar, DType::kInt64}};
-      ColumnInput names, indices;
-      names.strings = tasks_;
-      std::vector<int64_t> idx(tasks_.size());
-      for (size_t t = 0; t < idx.size(); ++t) idx[t] = static_cast<int64_t>(t);
-      indices.values = Array::from_vector(idx, {static_cast<int64_t>(idx.size())});
-      io::parquet::ParquetWriter writer((meta / "tasks.parquet").string(), specs);
-      writer.write_row_group({names, indices});
-      writer.close();
-    }
-    {
-      std::vector<ColumnSpec> specs = {{"episode_index", ColumnSpec::Kind::kScalar, DType::kInt64},
-                                       {"tasks", ColumnSpec::Kind::kStringList},
-                                       {"length", ColumnSpec::Kind::kScalar, DType::kInt64},
-                                       {"data/chunk_index", ColumnSpec::Kind::kScalar, DType::kInt64},
-                                       {"data/file_index", ColumnSpec::Kind::kScalar, DType::kInt64},
-                                       {"dataset_from_index", ColumnSpec::Kind::kScalar, DType::kInt64},
-                                       {"dataset_to_index", ColumnSpec::Kind::kScalar, DType::kInt64}};
-      const int64_t n = static_cast<int64_t>(episodes_.size());
-      std::vector<ColumnInput> in_stats;
-      std::vector<int64_t> ep(n), len(n), chunk(n), file(n), from(n), to(n);
-      ColumnInput task_column;
-      std::vector<int64_t> task_offsets{0};
-      for (int64_t i = 0; i < n; ++i) {
-        const Episode& e = episodes_[i];
-        ep[i] = e.episode_index;
-        len[i] = e.length;
-        chunk[i] = episode_files_[i].data_chunk;
-        file[i] = episode_files_[i].data_file;
-        from[i] = e.from_index;
-        to[i] = e.to_index;
-        task_column.strings.insert(task_column.strings.end(), e.tasks.begin(), e.tasks.end());
-        task_offsets.push_back(static_cast<int64_t>(task_column.strings.size()));
-      }
-      task_column.offsets = Array::from_vector(task_offsets, {n + 1});
-      std::vector<ColumnInput> in(7);
-      in[0].values = Array::from_vector(ep, {n});
-      in[1] = task_column;
-      in[2].values = Array::from_vector(len, {n});
-      in[3].values = Array::from_vector(chunk, {n});
-      in[4].values = Array::from_vector(file, {n});
-      in[5].values = Array::from_vector(from, {n});
-      in[6].values = Array::from_vector(to, {n});
-      for (const auto& key : info_.video_keys()) {
-        std::vector<double> t0(n), t1(n);
-        std::vector<int64_t> vchunk(n), vfile(n);
-        for (int64_t i = 0; i < n; ++i) {
-          t0[i] = episodes_[i].videos.at(key).from_timestamp_s;
-          t1[i] = episodes_[i].videos.at(key).to_timestamp_s;
-          std::tie(vchunk[i], vfile[i]) = episode_files_[i].videos.at(key);
-        }
-        const std::string p = "videos/" + key + "/";
-        specs.push_back({p + "chunk_index", ColumnSpec::Kind::kScalar, DType::kInt64});
-        specs.push_back({p + "file_index", ColumnSpec::Kind::kScalar, DType::kInt64});
-        specs.push_back({p + "from_timestamp", ColumnSpec::Kind::kScalar, DType::kFloat64});
-        specs.push_back({p + "to_timestamp", ColumnSpec::Kind::kScalar, DType::kFloat64});
-        ColumnInput a, b, c, d;
-        a.values = Array::from_vector(vchunk, {n});
-        b.values = Array::from_vector(vfile, {n});
-        c.values = Array::from_vector(t0, {n});
-        d.values = Array::from_vector(t1, {n});
-        in.push_back(a);
-        in.push_back(b);
-        in.push_back(c);
-        in.push_back(d);
-      }
-      // Per-episode statistics, flattened as LeRobot does: stats/<feature>/<stat>.
-      for (const FeatureSpec& f : info_.features) {
-        for (const char* stat : kStatOrder) {
-          const FeatureStats* first = nullptr;
-          for (const DatasetStats& st : episode_stats_) {
-            const auto it = st.find(f.key);
-            if (it != st.end() && it->second.has(stat)) {
-              first = &it->second;
-              break;
-            }
-          }
-          if (first == nullptr) continue;
-          const bool is_count = std::string(stat) == "count";
-          ColumnSpec spec{"stats/" + f.key + "/" + stat, ColumnSpec::Kind::kList,
-                          is_count ? DType::kInt64 : DType::kFloat64};
-          const int64_t numel = is_count ? 1 : static_cast<int64_t>(first->get(stat).size());
-          // Nested when every episode has it in the same multi-dimensional shape (images [3, 1, 1]).
-          bool nested = !is_count && first->shape.size() >= 2 && shape_numel(first->shape) == numel;
-          std::vector<bool> valid(n, false);
-          for (int64_t i = 0; i < n; ++i) {
-            const auto it = episode_stats_[i].find(f.key);
-            if (it == episode_stats_[i].end() || !it->second.has(stat)) continue;
-            valid[i] = true;
-            const auto& v = it->second.get(stat);
-            if (static_cast<int64_t>(v.size()) != numel || it->second.shape != first->shape) nested = false;
-          }
-          ColumnInput col;
-          std::vector<double> flat;
-          std::vector<int64_t> counts, offsets{0};
-          Array validity = Array::zeros(DType::kBool, {n});
-          for (int64_t i = 0; i < n; ++i) {
-            validity.mutable_span<bool>()[i] = valid[i];
-            if (valid[i]) {
-              const auto& v = episode_stats_[i].at(f.key).get(stat);
-              if (is_count) {
-                counts.push_back(static_cast<int64_t>(std::llround(v.at(0))));
-              } else {
-                flat.insert(flat.end(), v.begin(), v.end());
-              }
-            } else if (nested) {
-              flat.insert(flat.end(), static_cast<size_t>(numel), 0.0);  // placeholder of a null row
-            } else if (is_count) {
-              counts.push_back(0);  // dropped: the row is null
-            }
-            offsets.push_back(is_count ? static_cast<int64_t>(counts.size())
-                                       : static_cast<int64_t>(flat.size()));
-          }
-          if (is_count) {
-            // Null rows hold no element: rebuild the offsets over the valid counts only.
-            std::vector<int64_t> kept, offs{0};
-            for (int64_t i = 0; i < n; ++i) {
-              if (valid[i]) kept.push_back(counts[i]);
-              offs.push_back(static_cast<int64_t>(kept.size()));
-            }
-            col.values = Array::from_vector(kept, {static_cast<int64_t>(kept.size())});
-            col.offsets = Array::from_vector(offs, {n + 1});
-          } else if (nested) {
-            spec.list_shape.assign(first->shape.begin(), first->shape.end());
-            Shape shape{n};
-            shape.insert(shape.end(), first->shape.begin(), first->shape.end());
-            col.values = Array::from_vector(flat, shape);
-          } else {
-            col.values = Array::from_vector(flat, {static_cast<int64_t>(flat.size())});
-            col.offsets = Array::from_vector(offsets, {n + 1});
-          }
-          if (std::find(valid.begin(), valid.end(), false) != valid.end()) col.validity = validity;
-          specs.push_back(spec);
-          in_stats.push_back(std::move(col));
-        }
-      }
-      for (const char* key : {"meta/episodes/chunk_index", "meta/episodes/file_index"}) {
-        specs.push_back({key, ColumnSpec::Kind::kScalar, DType::kInt64});
-        ColumnInput zero;
-        zero.values = Array::from_vector(std::vector<int64_t>(n, 0), {n});
-        in_stats.push_back(std::move(zero));
-      }
-      for (auto& c : in_stats) in.push_back(std::move(c));
-      const fs::path path = meta / "episodes" / "chunk-000" / "file-000.parquet";
-      fs::create_directories(path.parent_path());
-      if (n > 0) {
-        io::parquet::ParquetWriter writer(path.string(), specs);
-        writer.write_row_group(in);
-        writer.close();
+    const int64_t numel = static_cast<int64_t>(first->get(stat).size());
+    bool nested = first->shape.size() >= 2 && shape_numel(first->shape) == numel;
+    for (const FeatureStats* row : rows) {
+      if (row != nullptr &&
+          (static_cast<int64_t>(row->get(stat).size()) != numel || row->shape != first->shape)) {
+        nested = false;
       }
     }
+    if (nested) {
+      spec.list_shape.assign(first->shape.begin(), first->shape.end());
+      col = nested_list_column(rows, stat, first->shape);
+    } else {
+      col = flat_list_column(rows, stat);
+    }
+  }
+  if (std::find(rows.begin(), rows.end(), nullptr) != rows.end()) {
+    Array validity = Array::zeros(DType::kBool, {n});
+    for (int64_t i = 0; i < n; ++i) validity.mutable_span<bool>()[i] = rows[i] != nullptr;
+    col.validity = validity;
+  }
+  table->add(std::move(spec), std::move(col));
+}
+
+// info.json: the dataset's totals (what readers trust, so it is written last: the commit point),
+// its file layout and packing limits, and its features.
+json info_json(const DatasetInfo& info, const LeRobotWriterOptions& options,
+               const std::vector<Episode>& episodes, size_t num_tasks) {
+  const bool v21 = options.version == FormatVersion::kV21;
+  const int64_t frames = episodes.empty() ? 0 : episodes.back().to_index;
+  json out;
+  out["codebase_version"] = info.codebase_version;
+  out["robot_type"] = info.robot_type ? json(*info.robot_type) : json(nullptr);
+  out["total_episodes"] = episodes.size();
+  out["total_frames"] = frames;
+  out["total_tasks"] = num_tasks;
+  if (v21) {
+    out["total_videos"] = episodes.size() * info.video_keys().size();
+    out["total_chunks"] = episodes.empty() ? 0 : (episodes.size() - 1) / options.chunks_size + 1;
+  }
+  out["chunks_size"] = options.chunks_size;
+  if (!v21) {
+    out["data_files_size_in_mb"] = options.data_files_size_in_mb;
+    out["video_files_size_in_mb"] = options.video_files_size_in_mb;
+  }
+  out["fps"] = options.fps;
+  out["splits"] = {{"train", fmt::format("0:{}", episodes.size())}};
+  out["data_path"] = info.data_path;
+  out["video_path"] = info.video_path ? json(*info.video_path) : json(nullptr);
+  json features = json::object();
+  for (const auto& f : info.features) features[f.key] = feature_json(f, options.fps, options.video);
+  out["features"] = features;
+  if (!options.extra_info_json.empty()) out["fluxvla"] = json::parse(options.extra_info_json);
+  return out;
+}
+
+}  // namespace
+
+void LeRobotDatasetWriter::write_episode_table(const fs::path& path) const {
+  const size_t n = episodes_.size();
+  std::vector<int64_t> data_chunk(n), data_file(n);
+  for (size_t i = 0; i < n; ++i) {
+    data_chunk[i] = episode_files_[i].data_chunk;
+    data_file[i] = episode_files_[i].data_file;
+  }
+  ColumnSet table = episode_columns(episodes_, data_chunk, data_file);
+  for (const auto& key : info_.video_keys()) {
+    std::vector<std::pair<int64_t, int64_t>> files(n);
+    for (size_t i = 0; i < n; ++i) files[i] = episode_files_[i].videos.at(key);
+    add_video_columns(key, episodes_, files, &table);
+  }
+  // Per-episode statistics, flattened as LeRobot does: stats/<feature>/<stat>.
+  for (const FeatureSpec& f : info_.features) {
+    for (const char* stat : kStatOrder) add_stats_column(f.key, stat, episode_stats_, &table);
+  }
+  for (const char* key : {"meta/episodes/chunk_index", "meta/episodes/file_index"}) {
+    table.add({key, ColumnSpec::Kind::kScalar, DType::kInt64}, values_input(std::vector<int64_t>(n, 0)));
+  }
+  fs::create_directories(path.parent_path());
+  if (n > 0) {
+    io::parquet::ParquetWriter writer(path.string(), table.specs);
+    writer.write_row_group(table.inputs);
+    writer.close();
+  }
+}
+
+void LeRobotDatasetWriter::write_metadata(bool with_steps) {
+  const fs::path meta = root_ / "meta";
+  if (options_.version == FormatVersion::kV21) {
+    write_v21_tables(meta, tasks_, episodes_, episode_stats_);
+  } else {
+    write_tasks_parquet(meta / "tasks.parquet", tasks_);
+    write_episode_table(meta / "episodes" / "chunk-000" / "file-000.parquet");
     json s = json::object();
     for (const auto& [key, f] : aggregate_stats(episode_stats_)) s[key] = stats_json(f);
     write_text(meta / "stats.json", s.dump(2));
   }
-  json info;
-  info["codebase_version"] = info_.codebase_version;
-  info["robot_type"] = info_.robot_type ? json(*info_.robot_type) : json(nullptr);
-  info["total_episodes"] = episodes_.size();
-  info["total_frames"] = frames;
-  info["total_tasks"] = tasks_.size();
-  if (v21) {
-    info["total_videos"] = episodes_.size() * info_.video_keys().size();
-    info["total_chunks"] = episodes_.empty() ? 0 : (episodes_.size() - 1) / options_.chunks_size + 1;
-  }
-  info["chunks_size"] = options_.chunks_size;
-  if (!v21) {
-    info["data_files_size_in_mb"] = options_.data_files_size_in_mb;
-    info["video_files_size_in_mb"] = options_.video_files_size_in_mb;
-  }
-  info["fps"] = options_.fps;
-  info["splits"] = {{"train", fmt::format("0:{}", episodes_.size())}};
-  info["data_path"] = info_.data_path;
-  info["video_path"] = info_.video_path ? json(*info_.video_path) : json(nullptr);
-  json features = json::object();
-  for (const auto& f : info_.features) features[f.key] = feature_json(f, options_.fps, options_.video);
-  info["features"] = features;
-  if (!options_.extra_info_json.empty()) info["fluxvla"] = json::parse(options_.extra_info_json);
+  const json info = info_json(info_, options_, episodes_, tasks_.size());
   if (with_steps) step("metadata_written");
   write_text(meta / "info.json", info.dump(4));  // the commit point
 }

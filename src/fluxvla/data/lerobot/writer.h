@@ -152,8 +152,11 @@ class LeRobotDatasetWriter {
     int64_t data_chunk = 0, data_file = 0;
     std::map<std::string, std::pair<int64_t, int64_t>> videos;
   };
+  class EpisodeSave;  // steps 1-3 of one save_episode() call: the episode's files (writer.cc)
   // Rewrites every metadata file, info.json last; `with_steps` calls the test hook before it.
   void write_metadata(bool with_steps = false);
+  // v3.0: meta/episodes/chunk-000/file-000.parquet, one row per episode (nothing while empty).
+  void write_episode_table(const std::filesystem::path& path) const;
   void step(const std::string& name) const;
   FileCursor next_file(const FileCursor& c) const;
   // Template fields of episode `ep`'s file paths (chunk / file or episode indices).
