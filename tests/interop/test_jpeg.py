@@ -90,6 +90,7 @@ def test_corrupt_files_are_errors_not_crashes(tmp_path, media_tool):
         "header_only": good[:sos],
         "half_scan": good[: sos + (len(good) - sos) // 2],
         "garbage": b"\xff\xd8\xff" + bytes(range(256)) * 4,
+        "no_image": good[:4] + b"\xc9\x10" + good[6:],  # APP0 length past the end: libjpeg finds no image
     }
     for name, data in cases.items():
         path = tmp_path / f"{name}.jpg"
@@ -98,8 +99,49 @@ def test_corrupt_files_are_errors_not_crashes(tmp_path, media_tool):
                               capture_output=True, text=True)
         assert proc.returncode == 1, (name, proc.stderr)
         assert f"{name}.jpg" in proc.stderr
+    proc = subprocess.run([str(media_tool), "decode-jpeg", str(tmp_path / "no_image.jpg"), str(tmp_path / "x.npy"),
+                           "lenient"], capture_output=True, text=True)
+    assert proc.returncode == 1 and "no_image.jpg" in proc.stderr and "contains no image" in proc.stderr, proc.stderr
     # Lenient mode returns the partial image (Pillow's LOAD_TRUNCATED_IMAGES does the same).
     proc = subprocess.run([str(media_tool), "decode-jpeg", str(tmp_path / "half_scan.jpg"), str(tmp_path / "p.npy"),
                            "lenient"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert np.load(tmp_path / "p.npy").shape == (96, 128, 3)
+
+
+def test_lenient_decode_refuses_an_error_that_follows_a_warning(tmp_path, media_tool):
+    """A progressive file (Pillow's, 10 scans) whose first scan is damaged makes libjpeg warn ("bad
+    Huffman code"): the lenient decode returns it, like Pillow's. Damaging the fourth scan's header
+    too adds a fatal error after that warning: the lenient decode must then fail by name, as Pillow
+    does by default. (libturbojpeg 2.1 reports such an error as a warning, and a progressive file is
+    read whole before any row is written: trusting it returned an image never decoded, all zeros,
+    which is also what Pillow's LOAD_TRUNCATED_IMAGES gives.)"""
+    src = tmp_path / "good.jpg"
+    Image.fromarray(make_image()).save(src, quality=80, progressive=True)
+    good = src.read_bytes()
+    scans = [i for i in range(len(good) - 1) if good[i] == 0xFF and good[i + 1] == 0xDA]
+    assert len(scans) >= 4
+    data0 = scans[0] + 2 + int.from_bytes(good[scans[0] + 2:scans[0] + 4], "big")
+    warned = bytearray(good)
+    warned[data0 + 5:data0 + 11] = b"\xfe" * 6
+    bad = bytearray(warned)
+    bad[scans[3] + 5] = 0x77  # a component id the frame does not have: "Invalid component ID 119 in SOS"
+    (tmp_path / "warned.jpg").write_bytes(warned)
+    (tmp_path / "bad.jpg").write_bytes(bad)
+
+    def decode(name, *mode):
+        return subprocess.run([str(media_tool), "decode-jpeg", str(tmp_path / name), str(tmp_path / "o.npy"), *mode],
+                              capture_output=True, text=True)
+
+    proc = decode("warned.jpg", "lenient")
+    assert proc.returncode == 0, proc.stderr
+    ours = np.load(tmp_path / "o.npy")
+    assert np.abs(ours.astype(int) - pillow_decode(tmp_path / "warned.jpg").astype(int)).max() <= 1
+    proc = decode("warned.jpg")
+    assert proc.returncode == 1 and "warned.jpg" in proc.stderr and "bad Huffman code" in proc.stderr, proc.stderr
+    for mode in ((), ("lenient",)):
+        proc = decode("bad.jpg", *mode)
+        assert proc.returncode == 1 and "bad.jpg" in proc.stderr, (mode, proc.stderr)
+    assert "Invalid component ID 119 in SOS" in proc.stderr, proc.stderr
+    with pytest.raises(OSError):
+        pillow_decode(tmp_path / "bad.jpg")

@@ -9,13 +9,23 @@
 //
 // Corrupt data: libjpeg distinguishes errors (cannot decode) from warnings (decoded something,
 // e.g. a truncated file whose missing rows are filled grey, or extraneous bytes). Errors always
-// throw FormatError naming the input and libjpeg's message. Warnings throw too when
-// JpegDecodeOptions::strict (the default); with strict = false they are logged once per call
-// (log_warn) and the image is returned. Progressive files with more than 500 scans are refused
-// (TJFLAG_LIMITSCANS, a denial-of-service guard), and so are images above max_pixels.
+// throw FormatError naming the input and libjpeg's message, an error that follows a warning in the
+// same file included (libturbojpeg 2.1 reports those as warnings; jpeg.cc tells them apart), and so
+// does a datastream without an image (tables only, or a marker segment running past the end of the
+// data). Warnings throw too when JpegDecodeOptions::strict (the default); with strict = false they
+// are logged once per call (log_warn) and the image is returned. Progressive files with more than
+// 500 scans are refused (TJFLAG_LIMITSCANS, a denial-of-service guard), and so are images above
+// max_pixels.
 //
 // JpegEncoder / JpegDecoder keep one libturbojpeg handle each and reuse it across calls; they
 // are not thread-safe (one per thread). The free functions make a temporary one per call.
+// State a JpegDecoder call leaves behind:
+// - a call that throws leaves the decoder as if new: its handle is replaced (libturbojpeg 2.1
+//   leaves a handle mid-parse after a failed header read, and reusing it fails every later call);
+// - a call that returns leaves the quantization and Huffman tables of the JPEG it read in the
+//   handle (libjpeg's support for abbreviated datastreams): a later JPEG without tables of its own
+//   decodes with them, where a new decoder throws "Quantization table 0x00 was not defined".
+// A replacement handle costs ~0.2 us (tjInitDecompress + tjDestroy, measured), on failures only.
 #pragma once
 
 #include <cstdint>
@@ -68,17 +78,24 @@ class JpegDecoder {
   ~JpegDecoder();
   JpegDecoder(const JpegDecoder&) = delete;
   JpegDecoder& operator=(const JpegDecoder&) = delete;
-  // `what` names the input in errors (a file path or "observation.images.top").
+  // `what` names the input in errors (a file path or "observation.images.top"). Throws
+  // FormatError for a header libjpeg cannot read or one without an image (width or height 0).
   JpegInfo read_info(std::span<const uint8_t> data, const std::string& what = "<jpeg>");
-  // uint8 [H, W, 3]. Throws FormatError on corrupt data (see the file comment).
+  // uint8 [H, W, 3] of the header's size. Throws FormatError on corrupt data (see the file comment).
   Array decode(std::span<const uint8_t> data, const JpegDecodeOptions& options = {},
                const std::string& what = "<jpeg>");
-  // Decodes into `out`, which must be a writable uint8 [H, W, 3] of the image's size (no
-  // allocation: for the serving path). Throws InvalidArgument on a size mismatch.
+  // Decodes into `out`, which must be a writable uint8 [H, W, 3] of the image's size (no output
+  // allocation, for the serving path; libjpeg still allocates its working memory per call).
+  // Throws InvalidArgument on a size mismatch (`out` untouched) and FormatError on corrupt data
+  // (`out` then holds an unspecified, partly decoded image). In lenient mode a file with warnings
+  // is decoded twice (the first pass stops at the first warning, see jpeg.cc).
   void decode_into(std::span<const uint8_t> data, Array* out, const JpegDecodeOptions& options = {},
                    const std::string& what = "<jpeg>");
 
  private:
+  void* handle();                // the libturbojpeg handle, created again if a reset failed
+  void reset_handle() noexcept;  // after a failure: replaces the handle (nullptr if out of memory)
+
   void* handle_ = nullptr;
 };
 
