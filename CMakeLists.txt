@@ -31,6 +31,7 @@ find_package(CLI11 REQUIRED)
 if(FLUXVLA_WITH_TORCH)
   include(FluxvlaTorch)
 endif()
+include(FluxvlaMujoco)
 
 if(FLUXVLA_BUILD_TESTS)
   enable_testing()
