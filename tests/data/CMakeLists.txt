@@ -1,4 +1,4 @@
-foreach(name episode_index info stats)
+foreach(name episode_index info stats writer)
   fluxvla_add_test(data_lerobot_${name}_test SOURCES lerobot/${name}_test.cc LIBS fluxvla::data LABELS data)
 endforeach()
 

@@ -15,6 +15,8 @@
 #include "fluxvla/io/parquet/writer.h"
 #include "fluxvla/io/png.h"
 #include "fluxvla/io/video_concat.h"
+#include "fluxvla/io/video_encoder.h"
+#include "fluxvla/io/video_probe.h"
 
 namespace fluxvla::data::lerobot {
 namespace {
@@ -446,9 +448,19 @@ void LeRobotDatasetWriter::commit_episode(Episode episode, EpisodeFiles files, D
 
 LeRobotDatasetWriter::~LeRobotDatasetWriter() = default;
 
-void LeRobotDatasetWriter::add_frame(const Sample& frame) {
+void LeRobotDatasetWriter::add_frame(const Sample& frame) { add_frame_impl(frame, true); }
+
+void LeRobotDatasetWriter::add_frame_without_videos(const Sample& frame) { add_frame_impl(frame, false); }
+
+void LeRobotDatasetWriter::add_frame_impl(const Sample& frame, bool with_videos) {
+  if (frames_ > 0 && frames_without_videos_ == with_videos) {
+    throw InvalidArgument(fmt::format("add_frame{}: the buffered episode was started with add_frame{}",
+                                      with_videos ? "" : "_without_videos",
+                                      with_videos ? "_without_videos" : ""));
+  }
   // Validate everything before touching the buffer.
   for (const FeatureSpec& f : user_features_) {
+    if (!with_videos && f.is_video()) continue;
     if (!frame.contains(f.key)) throw InvalidArgument(fmt::format("add_frame: missing feature '{}'", f.key));
     if (f.dtype == "string") {
       frame.string(f.key);
@@ -467,6 +479,7 @@ void LeRobotDatasetWriter::add_frame(const Sample& frame) {
   frame.string("task");
   for (size_t i = 0; i < user_features_.size(); ++i) {
     const FeatureSpec& f = user_features_[i];
+    if (!with_videos && f.is_video()) continue;
     if (f.dtype == "string") {
       string_columns_[i].push_back(frame.string(f.key));
       continue;
@@ -476,6 +489,7 @@ void LeRobotDatasetWriter::add_frame(const Sample& frame) {
     columns_[i].insert(columns_[i].end(), p, p + a.nbytes());
   }
   frame_tasks_.push_back(frame.string("task"));
+  frames_without_videos_ = !with_videos;
   ++frames_;
 }
 
@@ -484,6 +498,7 @@ void LeRobotDatasetWriter::clear_episode() {
   for (auto& c : string_columns_) c.clear();
   frame_tasks_.clear();
   frames_ = 0;
+  frames_without_videos_ = false;
 }
 
 namespace {
@@ -672,6 +687,13 @@ FeatureStats camera_stats(const Array& frames, bool quantiles) {
 
 }  // namespace
 
+FeatureStats camera_statistics(const Array& frames, FormatVersion version) {
+  if (frames.dtype() != DType::kUInt8 || frames.ndim() != 4 || frames.dim(3) != 3 || frames.dim(0) < 1)
+    throw InvalidArgument(
+        fmt::format("camera_statistics: expected uint8 [N, H, W, 3] frames, got {}", frames.describe()));
+  return camera_stats(frames, version != FormatVersion::kV21);
+}
+
 // Steps 1-3 of save_episode() (the commit protocol in writer.h): writes the episode's data
 // parquet and camera mp4s (v3.0: staged, then appended to the current file or published as the
 // next one; v2.1: in place under names only this episode uses), recording in a FileTransaction
@@ -720,23 +742,35 @@ class LeRobotDatasetWriter::EpisodeSave {
   }
 
   // Steps 1 and 3 for video camera `feature` (an index into user_features_): frames uint8
-  // [n, H, W, 3].
-  void write_video(size_t feature, const Array& frames) {
+  // [n, H, W, 3] (encoded here), or `encoded`, an mp4 of the episode made elsewhere (copied).
+  void write_video(size_t feature, const Array* frames, const fs::path* encoded) {
     const FeatureSpec& f = w_.user_features_[feature];
     const int64_t ep = e_->episode_index;
     with_context(fmt::format("episode {} camera '{}'", ep, f.key), [&] {
+      auto produce = [&](const fs::path& target) {
+        if (frames != nullptr) {
+          io::encode_video(target, *frames, w_.options_.video);
+          return;
+        }
+        const int64_t got = io::probe_video(*encoded, false).streams.at(0).num_frames;
+        if (got != n_) {
+          throw InvalidArgument(
+              fmt::format("{}: holds {} frames, the episode has {}", encoded->string(), got, n_));
+        }
+        fs::copy_file(*encoded, target, fs::copy_options::overwrite_existing);
+      };
       CameraSegment seg;
       seg.to_timestamp_s = static_cast<double>(n_) / w_.options_.fps;
       if (v21_) {
         seg.file =
             expand_template(*w_.info_.video_path, {{"video_key", f.key}}, w_.path_fields(ep), "video_path");
         fs::create_directories((w_.root_ / seg.file).parent_path());
-        io::encode_video(w_.root_ / seg.file, frames, w_.options_.video);
+        produce(w_.root_ / seg.file);
         e_->videos[f.key] = seg;
         return;
       }
       const fs::path staged = tx_.temp(fmt::format("episode-{:06d}-camera-{}.mp4", ep, feature));
-      io::encode_video(staged, frames, w_.options_.video);
+      produce(staged);
       const FileCursor current_cursor =
           w_.video_cursors_.count(f.key) ? w_.video_cursors_.at(f.key) : FileCursor{};
       FileCursor& c = video_next_[f.key];
@@ -831,6 +865,31 @@ class LeRobotDatasetWriter::EpisodeSave {
 };
 
 int64_t LeRobotDatasetWriter::save_episode() {
+  if (frames_without_videos_ && frames_ > 0)
+    throw InvalidArgument(
+        "save_episode: the episode was buffered without videos; use save_episode_with_videos");
+  return save_episode_impl(nullptr);
+}
+
+int64_t LeRobotDatasetWriter::save_episode_with_videos(const std::map<std::string, EncodedVideo>& videos) {
+  if (!frames_without_videos_ && frames_ > 0)
+    throw InvalidArgument(
+        "save_episode_with_videos: the episode was buffered with its videos; use save_episode");
+  for (const FeatureSpec& f : user_features_) {
+    if (f.is_video() && videos.count(f.key) == 0)
+      throw InvalidArgument(fmt::format("save_episode_with_videos: no video for camera '{}'", f.key));
+  }
+  for (const auto& [key, _] : videos) {
+    const auto it = std::find_if(user_features_.begin(), user_features_.end(),
+                                 [&](const FeatureSpec& f) { return f.key == key && f.is_video(); });
+    if (it == user_features_.end())
+      throw InvalidArgument(
+          fmt::format("save_episode_with_videos: '{}' is not a video camera of this dataset", key));
+  }
+  return save_episode_impl(&videos);
+}
+
+int64_t LeRobotDatasetWriter::save_episode_impl(const std::map<std::string, EncodedVideo>* videos) {
   if (frames_ == 0) throw InvalidArgument("save_episode: the episode has no frames");
   const int64_t ep = static_cast<int64_t>(episodes_.size());
   const int64_t n = static_cast<int64_t>(frames_);
@@ -854,8 +913,14 @@ int64_t LeRobotDatasetWriter::save_episode() {
   for (size_t i = 0; i < user_features_.size(); ++i) {
     const FeatureSpec& f = user_features_[i];
     if (!f.is_camera()) continue;
+    if (videos != nullptr && f.is_video()) {
+      const EncodedVideo& v = videos->at(f.key);
+      save.write_video(i, nullptr, &v.mp4);
+      stats[f.key] = v.stats;
+      continue;
+    }
     const Array frames = camera_frames(f, columns_[i], n);
-    if (f.is_video()) save.write_video(i, frames);
+    if (f.is_video()) save.write_video(i, &frames, nullptr);
     stats[f.key] = camera_stats(frames, quantiles);
   }
 

@@ -103,6 +103,16 @@ struct LeRobotWriterOptions {
   std::string extra_info_json;
 };
 
+// Parallel recording: a camera's episode video encoded outside the writer (a datagen worker).
+struct EncodedVideo {
+  std::filesystem::path mp4;  // exactly the episode's frames, encoded with the writer's video options and fps
+  FeatureStats stats;         // camera_statistics() of the raw frames
+};
+
+// A camera's statistics exactly as save_episode() computes them from uint8 [N, H, W, 3] frames:
+// per channel, values / 255, over LeRobot's evenly spaced frame sample; v3.0 adds quantiles.
+FeatureStats camera_statistics(const Array& frames, FormatVersion version);
+
 class LeRobotDatasetWriter {
  public:
   // `features`: the user features (not the five default ones). Numeric features of shape [1], [D]
@@ -128,6 +138,17 @@ class LeRobotDatasetWriter {
   // the caller may retry or clear). Throws IoError / FormatError naming the file.
   int64_t save_episode();
   void clear_episode();
+
+  // Parallel recording: add_frame() without the video cameras (every other feature and "task"
+  // as usual), then save_episode_with_videos() with one EncodedVideo per video camera. The mp4s
+  // are copied (v2.1) or appended by stream copy (v3.0), never re-encoded, so an episode written
+  // this way from the same frames and encoder options is byte-identical to save_episode()'s.
+  // Mixing add_frame() and add_frame_without_videos() in one episode is an InvalidArgument.
+  void add_frame_without_videos(const Sample& frame);
+  // Throws InvalidArgument naming a missing camera or an mp4 whose frame count differs from the
+  // episode's; otherwise as save_episode() (same commit protocol and failure guarantees).
+  int64_t save_episode_with_videos(const std::map<std::string, EncodedVideo>& videos);
+  const LeRobotWriterOptions& options() const { return options_; }
 
   // Conversion support: sets the task table (task_index values in imported data refer to it).
   void import_tasks(const std::vector<std::string>& tasks);
@@ -176,6 +197,9 @@ class LeRobotDatasetWriter {
   std::vector<std::string> frame_tasks_;
   std::vector<std::vector<std::string>> string_columns_;
   size_t frames_ = 0;
+  bool frames_without_videos_ = false;  // the buffered episode came through add_frame_without_videos
+  void add_frame_impl(const Sample& frame, bool with_videos);
+  int64_t save_episode_impl(const std::map<std::string, EncodedVideo>* videos);
   // Dataset so far.
   std::vector<Episode> episodes_;
   std::vector<std::string> tasks_;
