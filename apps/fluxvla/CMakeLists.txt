@@ -8,9 +8,10 @@ add_executable(fluxvla
   commands_io_parquet.cc
   commands_postprocess.cc
   commands_registry.cc
+  commands_sim.cc
   modules.cc
   svg_plot.cc)
-target_link_libraries(fluxvla PRIVATE fluxvla::core fluxvla::io fluxvla::data fluxvla::runtime CLI11::CLI11)
+target_link_libraries(fluxvla PRIVATE fluxvla::core fluxvla::io fluxvla::data fluxvla::runtime fluxvla::sim CLI11::CLI11)
 target_include_directories(fluxvla PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 fluxvla_project_target(fluxvla)
 

@@ -13,6 +13,9 @@ void add_dataset_command(CLI::App* app);
 void add_registry_command(CLI::App* app);
 void add_io_command(CLI::App* app);
 void add_postprocess_command(CLI::App* app);
+void add_sim_command(CLI::App* app);
+// `datagen sim`, attached by add_datagen_command (commands_sim.cc).
+void add_datagen_sim_command(CLI::App* datagen);
 // libtorch layers (FLUXVLA_WITH_TORCH): commands_train.cc
 void add_train_command(CLI::App* app);
 void add_eval_command(CLI::App* app);

@@ -117,6 +117,7 @@ void add_datagen_command(CLI::App* app) {
   syn->add_option("--format", a->version, "v3.0 | v2.1")
       ->capture_default_str()
       ->check(CLI::IsMember({"v3.0", "v2.1"}));
+  add_datagen_sim_command(datagen);
   syn->callback([a] {
     write_synthetic(
         a->out, a->episodes, a->length, a->fps, a->seed,

@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   fluxvla::app::add_registry_command(&app);
   fluxvla::app::add_io_command(&app);
   fluxvla::app::add_postprocess_command(&app);
+  fluxvla::app::add_sim_command(&app);
 #ifdef FLUXVLA_WITH_TORCH
   fluxvla::app::add_train_command(&app);
   fluxvla::app::add_eval_command(&app);

@@ -2,6 +2,7 @@
 
 #include "fluxvla/data/data.h"
 #include "fluxvla/runtime/runtime.h"
+#include "fluxvla/sim/sim.h"
 #ifdef FLUXVLA_WITH_TORCH
 #include "fluxvla/eval/evaluator.h"
 #include "fluxvla/models/vla.h"
@@ -19,6 +20,7 @@ void register_all_modules(Registry* registry) {
   models::register_models(*registry);
 #endif
   register_runtime(*registry);
+  sim::register_sim(*registry);
 #ifdef FLUXVLA_WITH_TORCH
   train::register_train(*registry);
 #endif

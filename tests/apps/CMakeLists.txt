@@ -9,7 +9,7 @@ set_tests_properties(apps_cli_test PROPERTIES LABELS apps TIMEOUT 120)
 if(FLUXVLA_WITH_TORCH)
   fluxvla_add_test(apps_registry_defaults_test
     SOURCES registry_defaults_test.cc ${PROJECT_SOURCE_DIR}/apps/fluxvla/modules.cc
-    LIBS fluxvla::eval fluxvla::train fluxvla::models fluxvla::runtime fluxvla::data LABELS apps)
+    LIBS fluxvla::eval fluxvla::train fluxvla::models fluxvla::runtime fluxvla::sim fluxvla::data LABELS apps)
   target_include_directories(apps_registry_defaults_test PRIVATE ${PROJECT_SOURCE_DIR}/apps/fluxvla
                                                                  ${PROJECT_SOURCE_DIR}/tests/models)
   # No shared PCH: this define differs from the PCH build (GCC would refuse it).

@@ -23,6 +23,7 @@
 #include "fluxvla/models/policies/flow_head.h"
 #include "fluxvla/models/vla.h"
 #include "fluxvla/runtime/postprocess/post_processor.h"
+#include "fluxvla/sim/env.h"
 #include "fluxvla/train/optimization.h"
 #include "modules.h"
 #include "policy_fixtures.h"
@@ -94,6 +95,11 @@ std::map<std::string, std::string> required_values(const std::string& dataset_ro
       {"Transform/RenameKeys", "mapping: {observation.images.top: observation.images.agentview}"},
       {"Transform/SelectKeys", "keys: [action]"},
       {"Transform/Tokenize", "tokenizer: {type: ByteLevelBPE, tokenizer_path: " + bpe + "}"},
+      {"Task/TabletopTask",
+       "name: t, instructions: [lift it], regions: {r: {x: [0, 0.05], y: [0, 0.05]}}, objects: [{name: cube, "
+       "region: "
+       "r}], goal: [{predicate: Lifted, object: cube}], expert: [{kind: lift, object: cube}]"},
+      {"Task/AlohaTask", "name: a, instructions: [hand it over]"},
   };
 }
 
@@ -142,6 +148,14 @@ std::map<std::string, Builder> builders(const std::shared_ptr<const data::Normal
   };
   b["TextEncoder"] = [](const Registry& r, const ConfigValue& c, const std::string& path) {
     EXPECT_NE(r.build<models::TextEncoder>(c, path, models::TextGeometry{50, 6, 32}), nullptr);
+  };
+  b["Task"] = [](const Registry& r, const ConfigValue& c, const std::string& path) {
+    auto task = r.build<sim::Task>(c, path);
+    sim::EnvOptions no_cameras;
+    no_cameras.cameras = std::vector<std::string>{};
+    auto env = task->make_env(no_cameras);
+    env->reset(0);
+    EXPECT_FALSE(env->step(std::vector<double>(static_cast<size_t>(task->info().action_dim), 0.0)).done);
   };
   b["Tokenizer"] = [](const Registry& r, const ConfigValue& c, const std::string& path) {
     auto tokenizer = r.build<data::Tokenizer>(c, path);
@@ -214,7 +228,7 @@ TEST_F(RegistryDefaultsTest, EveryRegisteredTypeBuildsFromItsDefaults) {
   for (const auto& [key, _] : required) {
     EXPECT_EQ(used_required.count(key), 1u) << key << " is listed in required_values() but not registered";
   }
-  EXPECT_GE(built, 37);  // the 37 types registered when this test was written
+  EXPECT_GE(built, 39);  // the 39 types registered when this test was written
 }
 
 }  // namespace
