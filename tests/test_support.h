@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <string>
 
@@ -73,6 +74,10 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// Every regular file under `root` (relative path -> contents): for byte-identity checks of
+// generated datasets.
+std::map<std::string, std::string> read_tree(const std::filesystem::path& root);
 
 // Expects `statement` to throw `ErrorType` whose message contains every one of `needles`.
 #define FLUXVLA_EXPECT_THROW_WITH(statement, ErrorType, ...)                              \

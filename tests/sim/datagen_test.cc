@@ -29,12 +29,6 @@ class DatagenTest : public fluxvla::testing::FluxvlaTest {
     o.progress = false;
     return o;
   }
-  static std::map<std::string, std::string> tree(const fs::path& root) {
-    std::map<std::string, std::string> files;
-    for (const auto& e : fs::recursive_directory_iterator(root))
-      if (e.is_regular_file()) files[fs::relative(e.path(), root).string()] = io::read_whole_file(e.path());
-    return files;
-  }
   fluxvla::testing::TempDir dir_;
 };
 
@@ -46,7 +40,8 @@ TEST_F(DatagenTest, TheDatasetIsIdenticalForAnyWorkerCountAndValidates) {
   EXPECT_EQ(r1.episodes, 3);
   EXPECT_EQ(r1.frames, r2.frames);
   EXPECT_EQ(r1.tasks[0].kept_seeds, (std::vector<uint64_t>{0, 1, 2}));
-  EXPECT_EQ(tree(dir_.path() / "one"), tree(dir_.path() / "two"));
+  EXPECT_EQ(fluxvla::testing::read_tree(dir_.path() / "one"),
+            fluxvla::testing::read_tree(dir_.path() / "two"));
   EXPECT_FALSE(fs::exists(dir_.path() / "one.parts"));
   EXPECT_FALSE(fs::exists(dir_.path() / "one.partial"));
   const auto report = data::lerobot::validate_dataset(dir_.path() / "one");

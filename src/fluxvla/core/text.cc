@@ -1,5 +1,9 @@
 #include "fluxvla/core/text.h"
 
+#include <cmath>
+
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cctype>
 
@@ -51,6 +55,14 @@ namespace fluxvla {
 std::string did_you_mean(std::string_view word, const std::vector<std::string>& candidates) {
   const auto hint = closest_match(word, candidates);
   return hint ? "; did you mean '" + *hint + "'?" : std::string();
+}
+
+std::string format_duration(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0) return "?";
+  const int64_t t = static_cast<int64_t>(seconds + 0.5);
+  if (t >= 3600) return fmt::format("{}h{:02d}m", t / 3600, (t / 60) % 60);
+  if (t >= 60) return fmt::format("{}m{:02d}s", t / 60, t % 60);
+  return fmt::format("{}s", t);
 }
 
 }  // namespace fluxvla

@@ -20,4 +20,7 @@ std::string did_you_mean(std::string_view word, const std::vector<std::string>& 
 // "a, b, c"
 std::string join(const std::vector<std::string>& items, std::string_view separator = ", ");
 
+// A duration for progress lines: "42s", "3m07s", "1h05m"; "?" when negative or not finite.
+std::string format_duration(double seconds);
+
 }  // namespace fluxvla

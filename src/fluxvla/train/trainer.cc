@@ -20,6 +20,7 @@
 #include "fluxvla/core/config_loader.h"
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/logging.h"
+#include "fluxvla/core/text.h"
 #include "fluxvla/data/pipeline/data_config.h"
 #include "fluxvla/data/tokenizers/tokenizer.h"
 #include "fluxvla/io/atomic_file_writer.h"
@@ -82,14 +83,6 @@ struct TrainerState {
     return s;
   }
 };
-
-std::string format_duration(double s) {
-  if (!std::isfinite(s) || s < 0) return "?";
-  const int64_t t = static_cast<int64_t>(s + 0.5);
-  if (t >= 3600) return fmt::format("{}h{:02d}m", t / 3600, (t / 60) % 60);
-  if (t >= 60) return fmt::format("{}m{:02d}s", t / 60, t % 60);
-  return fmt::format("{}s", t);
-}
 
 }  // namespace
 

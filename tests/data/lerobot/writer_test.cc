@@ -53,12 +53,6 @@ class WriterTest : public fluxvla::testing::FluxvlaTest {
     }
     return v;
   }
-  static std::map<std::string, std::string> tree(const fs::path& root) {
-    std::map<std::string, std::string> files;
-    for (const auto& e : fs::recursive_directory_iterator(root))
-      if (e.is_regular_file()) files[fs::relative(e.path(), root).string()] = io::read_whole_file(e.path());
-    return files;
-  }
   fluxvla::testing::TempDir dir_;
 };
 
@@ -85,7 +79,7 @@ TEST_F(WriterTest, PreEncodedVideosGiveTheSameDatasetAsSaveEpisode) {
       io::encode_video(mp4, frames, enc);
       parallel->save_episode_with_videos({{"observation.images.top", {mp4, camera_statistics(frames, v)}}});
     }
-    EXPECT_EQ(tree(a), tree(b));
+    EXPECT_EQ(fluxvla::testing::read_tree(a), fluxvla::testing::read_tree(b));
   }
 }
 
@@ -105,12 +99,12 @@ TEST_F(WriterTest, MistakesAreErrorsAndLeaveTheDatasetAsItWas) {
   io::VideoEncoderOptions enc = options(FormatVersion::kV30).video;
   enc.fps = 10;
   io::encode_video(short_mp4, video(0, 2), enc);
-  const auto before = tree(root);
+  const auto before = fluxvla::testing::read_tree(root);
   FLUXVLA_EXPECT_THROW_WITH(
       w->save_episode_with_videos(
           {{"observation.images.top", {short_mp4, camera_statistics(video(0, 2), FormatVersion::kV30)}}}),
       InvalidArgument, "short.mp4", "holds 2 frames, the episode has 3");
-  EXPECT_EQ(tree(root), before);
+  EXPECT_EQ(fluxvla::testing::read_tree(root), before);
   EXPECT_EQ(w->num_episodes(), 0);
   FLUXVLA_EXPECT_THROW_WITH(w->save_episode_with_videos({{"observation.images.top", {short_mp4, {}}},
                                                          {"observation.images.side", {short_mp4, {}}}}),
