@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -294,15 +295,20 @@ void add_sim_command(CLI::App* app) {
 
   struct ExportArgs {
     std::string task, out = "scene.xml";
+    std::optional<uint64_t> seed;
   };
   auto x = std::make_shared<ExportArgs>();
-  auto* exp = sim->add_subcommand("export", "Write a task's compiled scene as MJCF.");
+  auto* exp = sim->add_subcommand(
+      "export",
+      "Write a task's compiled scene as MJCF; with --seed, as that episode starts (keyframe 'initial').");
   exp->add_option("task", x->task, "Task name or config file")->required();
+  exp->add_option("--seed", x->seed, "Place the parts as reset(seed) does and add the keyframe 'initial'");
   exp->add_option("--out", x->out, "Output .xml")->capture_default_str();
   exp->callback([x] {
     const auto task = load(x->task);
-    io::write_file_atomically(x->out, task->scene_mjcf());
-    std::printf("wrote %s (%s)\n", x->out.c_str(), task->info().name.c_str());
+    io::write_file_atomically(x->out, x->seed ? task->scene_mjcf_at(*x->seed) : task->scene_mjcf());
+    std::printf("wrote %s (%s%s)\n", x->out.c_str(), task->info().name.c_str(),
+                x->seed ? fmt::format(", seed {}", *x->seed).c_str() : "");
   });
 }
 

@@ -76,15 +76,25 @@ TEST_F(EnvTest, DomainRandomizationChangesAppearanceNotPlacement) {
   random.randomize_colors = true;
   random.light_jitter = 0.3;
   random.camera_jitter = 0.02;
+  random.mass_jitter = 0.3;
+  random.friction_jitter = 0.3;
   auto a = task->make_env(plain), b = task->make_env(random);
   int differ = 0;
   for (uint64_t seed = 0; seed < 6; ++seed) {
     a->reset(seed);
     b->reset(seed);
-    EXPECT_EQ(a->part_poses(), b->part_poses()) << seed;
+    // The same placement; only the 0.3 s settle differs a little with other masses and friction.
+    const std::vector<double> pa = a->part_poses(), pb = b->part_poses();
+    ASSERT_EQ(pa.size(), pb.size());
+    for (size_t i = 0; i < pa.size(); ++i) EXPECT_NEAR(pa[i], pb[i], 1e-3) << "seed " << seed << " value " << i;
     EXPECT_EQ(a->instruction(), b->instruction());
     const int g = mj_name2id(a->model(), mjOBJ_GEOM, "cube");
     differ += a->model()->geom_rgba[4 * g + 1] != b->model()->geom_rgba[4 * g + 1];
+    const int body = a->model()->geom_bodyid[g];
+    EXPECT_NE(a->model()->body_mass[body], b->model()->body_mass[body]);
+    EXPECT_NEAR(b->model()->body_mass[body] / a->model()->body_mass[body],
+                b->model()->body_inertia[3 * body] / a->model()->body_inertia[3 * body], 1e-12);
+    EXPECT_NE(a->model()->geom_friction[3 * g], b->model()->geom_friction[3 * g]);
   }
   EXPECT_GE(differ, 3) << "palette colours were drawn";
 }

@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/io/atomic_file_writer.h"
 #include "fluxvla/sim/panda_arm.h"
 #include "sim_test_util.h"
 
@@ -113,6 +114,32 @@ TEST_F(SceneTest, ExportedMjcfRecompilesToTheSameModel) {
   FLUXVLA_EXPECT_THROW_WITH(
       load_mjcf(dir.write("bad.xml", "<mujoco><worldbody><geom type='box'/></worldbody>")), FormatError,
       "bad.xml");
+}
+
+// `fluxvla sim export TASK --seed S`: the scene as reset(S) leaves it, reproducible in any MuJoCo
+// (the keyframe "initial" restores the episode's qpos; fixtures sit at their drawn poses).
+TEST_F(SceneTest, ExportAtASeedReproducesThatEpisodesStart) {
+  for (const char* name : {"cube_in_bin", "aloha_insertion"}) {
+    SCOPED_TRACE(name);
+    const auto task = testing::shipped(name);
+    auto env = task->make_env(testing::no_cameras());
+    env->reset(1000003);
+    fluxvla::testing::TempDir dir;
+    const auto path = dir.path() / "scene.xml";
+    io::write_file_atomically(path, task->scene_mjcf_at(1000003));
+    const ModelPtr m = load_mjcf(path);
+    DataPtr d = make_data(m.get());
+    const int key = require_id(m.get(), mjOBJ_KEY, "initial", "test");
+    mj_resetDataKeyframe(m.get(), d.get(), key);
+    mj_forward(m.get(), d.get());
+    std::vector<std::string> parts = env->info().objects;
+    parts.insert(parts.end(), env->info().fixtures.begin(), env->info().fixtures.end());
+    for (const std::string& part : parts) {
+      const int b = require_id(m.get(), mjOBJ_BODY, part, "test");
+      const int e = require_id(env->model(), mjOBJ_BODY, part, "test");
+      for (int i = 0; i < 3; ++i) EXPECT_NEAR(d->xpos[3 * b + i], env->data()->xpos[3 * e + i], 1e-5) << part;
+    }
+  }
 }
 
 TEST_F(SceneTest, ShippedTasksExportTheirScenes) {

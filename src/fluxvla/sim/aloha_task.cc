@@ -568,8 +568,13 @@ std::unique_ptr<Expert> AlohaEnv::make_expert(const ExpertOptions&) const {
 
 // ---- the task -----------------------------------------------------------------------------------
 
-AlohaTask::AlohaTask(Options options) : options_(std::move(options)) {
-  SpecPtr spec = parse_mjcf(scene_file(options_));
+namespace {
+
+SpecPtr aloha_spec(const AlohaTaskOptions& o) {
+  const fs::path file = scene_file(o);
+  SpecPtr spec = parse_mjcf(file);
+  // Absolute mesh folder: the exported MJCF (`fluxvla sim export`) then loads from anywhere.
+  mjs_setString(spec->compiler.meshdir, fs::absolute(file.parent_path()).string().c_str());
   for (const char* arm : kArms) {
     mjsBody* gripper = mjs_findBody(spec.get(), fmt::format("{}/gripper_link", arm).c_str());
     if (gripper == nullptr) throw FormatError(fmt::format("gym-aloha scene: no body {}/gripper_link", arm));
@@ -579,6 +584,13 @@ AlohaTask::AlohaTask(Options options) : options_(std::move(options)) {
     site->size[0] = 0.005;
     site->rgba[3] = 0;
   }
+  return spec;
+}
+
+}  // namespace
+
+AlohaTask::AlohaTask(Options options) : options_(std::move(options)) {
+  SpecPtr spec = aloha_spec(options_);
   model_ = compile_spec(spec.get(), "task " + options_.name);
   if (std::fabs(model_->opt.timestep * 10 - kControlPeriod) > 1e-12)
     throw FormatError(
@@ -605,6 +617,19 @@ AlohaTask::AlohaTask(Options options) : options_(std::move(options)) {
   info_.state_names = info_.action_names;
   for (const std::string& c : options_.cameras)
     require_id(model_.get(), mjOBJ_CAMERA, c, "task " + options_.name);
+}
+
+std::string AlohaTask::scene_mjcf_at(uint64_t seed) const {
+  auto env = make_env({.cameras = std::vector<std::string>{}});
+  env->reset(seed);
+  SpecPtr spec = aloha_spec(options_);
+  // The published scene ships its own keyframe; ours is added beside it.
+  mjsKey* key = mjs_addKey(spec.get());
+  set_name(key->element, "initial");
+  mjs_setDouble(key->qpos, env->data()->qpos, env->model()->nq);
+  mjs_setDouble(key->ctrl, env->data()->ctrl, env->model()->nu);
+  compile_spec(spec.get(), "task " + options_.name);  // MuJoCo writes MJCF only of a compiled spec
+  return spec_to_mjcf(spec.get(), "task " + options_.name);
 }
 
 std::unique_ptr<Env> AlohaTask::make_env(const EnvOptions& options) const {

@@ -78,6 +78,7 @@ class AlohaTask final : public Task {
   const TaskInfo& info() const override { return info_; }
   std::unique_ptr<Env> make_env(const EnvOptions& options) const override;
   std::string scene_mjcf() const override { return mjcf_; }
+  std::string scene_mjcf_at(uint64_t seed) const override;
   const Options& options() const { return options_; }
 
  private:

@@ -70,8 +70,11 @@ void DatagenOptions::validate() const {
   }
   if (!(max_attempts_factor >= 1)) throw ConfigError("max_attempts_factor: must be >= 1");
   if (crf < 0 || crf > 63) throw ConfigError(fmt::format("crf = {}: must be in [0, 63]", crf));
-  if (waypoint_noise < 0 || action_noise < 0 || light_jitter < 0 || camera_jitter < 0)
+  if (waypoint_noise < 0 || action_noise < 0 || light_jitter < 0 || camera_jitter < 0 || mass_jitter < 0 ||
+      friction_jitter < 0)
     throw ConfigError("noise and jitter values must be >= 0");
+  if (mass_jitter >= 1 || friction_jitter >= 1)
+    throw ConfigError("mass_jitter and friction_jitter must be < 1");
 }
 
 std::string DatagenReport::to_json() const {
@@ -236,6 +239,8 @@ void run_job(const Job& job, Env* env, const DatagenOptions& o, int64_t object_s
     env_options.randomize_colors = o.randomize_colors;
     env_options.light_jitter = o.light_jitter;
     env_options.camera_jitter = o.camera_jitter;
+    env_options.mass_jitter = o.mass_jitter;
+    env_options.friction_jitter = o.friction_jitter;
     std::map<size_t, std::unique_ptr<Env>> envs;
     std::ofstream progress(parts / fmt::format("progress-{}.log", index), std::ios::app);
     for (size_t i = index; i < jobs.size(); i += static_cast<size_t>(o.workers)) {

@@ -46,6 +46,8 @@ struct DatagenOptions {
   bool randomize_colors = false;
   double light_jitter = 0.0;
   double camera_jitter = 0.0;
+  double mass_jitter = 0.0;
+  double friction_jitter = 0.0;
   double waypoint_noise = 0.0;
   double action_noise = 0.0;
   std::string codec = "av1";  // av1 (LeRobot's default) | h264
@@ -67,6 +69,9 @@ struct DatagenOptions {
     v.field("randomize_colors", &randomize_colors, "Draw object colours from their palettes.");
     v.field("light_jitter", &light_jitter, "Relative light intensity jitter (0.2 = +-20%).");
     v.field("camera_jitter", &camera_jitter, "Camera position jitter (m).");
+    v.field("mass_jitter", &mass_jitter,
+            "Relative object mass jitter (0.2 = +-20%; inertia scales with it).");
+    v.field("friction_jitter", &friction_jitter, "Relative object sliding-friction jitter.");
     v.field("waypoint_noise", &waypoint_noise, "Expert waypoint noise std (m).");
     v.field("action_noise", &action_noise, "Expert action noise std (normalized units).");
     v.field("codec", &codec, "Video codec: av1 | h264.");

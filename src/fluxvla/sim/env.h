@@ -69,10 +69,12 @@ struct EnvOptions {
   int image_height = 224;
   GlBackend gl = GlBackend::kAuto;
   // Domain randomization at reset (seeded): object colours within their palettes, light
-  // intensity, camera position jitter (m).
+  // intensity, camera position jitter (m), object mass and friction (relative: 0.2 = +-20%).
   bool randomize_colors = false;
   double light_jitter = 0.0;
   double camera_jitter = 0.0;
+  double mass_jitter = 0.0;
+  double friction_jitter = 0.0;
 };
 
 struct StepResult {
@@ -167,6 +169,9 @@ class Task {
   virtual std::unique_ptr<Env> make_env(const EnvOptions& options) const = 0;
   // The compiled scene as MJCF (`fluxvla sim export`).
   virtual std::string scene_mjcf() const = 0;
+  // The scene as reset(seed) leaves it: fixtures at their drawn poses and a keyframe "initial"
+  // holding that episode's qpos and ctrl (load it in any MuJoCo viewer to see the seed's start).
+  virtual std::string scene_mjcf_at(uint64_t seed) const = 0;
 };
 
 }  // namespace fluxvla::sim

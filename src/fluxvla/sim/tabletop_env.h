@@ -63,7 +63,7 @@ class TabletopEnv final : public Env {
   std::vector<double> initial_z_;
   // Defaults restored before each episode's randomization.
   std::vector<float> base_geom_rgba_, base_light_diffuse_;
-  std::vector<double> base_cam_pos_;
+  std::vector<double> base_cam_pos_, base_body_mass_, base_body_inertia_, base_geom_friction_;
   // Moving fixture drives: actuator id, axis amplitude, period, phase.
   struct Drive {
     int actuator = -1;

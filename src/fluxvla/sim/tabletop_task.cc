@@ -129,13 +129,20 @@ void TabletopTaskOptions::validate() const {
 
 // ---- the task -----------------------------------------------------------------------------------
 
-TabletopTask::TabletopTask(Options options) : options_(std::move(options)) {
+SceneBuilder TabletopTask::compose(const std::map<std::string, std::array<double, 4>>* fixture_poses) const {
   const Options& o = options_;
   SceneBuilder scene(o.name);
   scene.add_table({});
   add_panda_arm(&scene, {});
   for (const TaskFixtureSpec& f : o.fixtures) {
-    mjsBody* b = scene.add_fixture({f.name, f.kind, {0, 0, 0}, 0.0, f.size, to_rgba(f.rgba)});
+    std::array<double, 3> pos = {0, 0, 0};
+    double yaw = 0;
+    if (fixture_poses != nullptr) {
+      const auto& p = fixture_poses->at(f.name);
+      pos = {p[0], p[1], p[2]};
+      yaw = p[3];
+    }
+    mjsBody* b = scene.add_fixture({f.name, f.kind, pos, yaw, f.size, to_rgba(f.rgba)});
     if (f.motion.amplitude > 0) {
       mjsJoint* j = mjs_addJoint(b, nullptr);
       set_name(j->element, f.name + "/motion");
@@ -158,6 +165,12 @@ TabletopTask::TabletopTask(Options options) : options_(std::move(options)) {
   agentview.name = "agentview";
   scene.add_camera(agentview);
   scene.add_lights();
+  return scene;
+}
+
+TabletopTask::TabletopTask(Options options) : options_(std::move(options)) {
+  const Options& o = options_;
+  SceneBuilder scene = compose(nullptr);
   model_ = scene.compile();
   mjcf_ = scene.to_mjcf();
 
@@ -194,6 +207,26 @@ std::unique_ptr<Env> TabletopTask::make_env(const EnvOptions& options) const {
 
 std::string TabletopTask::scene_mjcf() const { return mjcf_; }
 
+std::string TabletopTask::scene_mjcf_at(uint64_t seed) const {
+  auto env = make_env({.cameras = std::vector<std::string>{}});
+  env->reset(seed);
+  const mjModel* m = env->model();
+  std::map<std::string, std::array<double, 4>> fixtures;
+  for (const TaskFixtureSpec& f : options_.fixtures) {
+    const int b = require_id(m, mjOBJ_BODY, f.name, "task " + options_.name);
+    const double* q = m->body_quat + 4 * b;  // a yaw about z (place_parts)
+    fixtures[f.name] = {m->body_pos[3 * b], m->body_pos[3 * b + 1], m->body_pos[3 * b + 2],
+                        2 * std::atan2(q[3], q[0])};
+  }
+  SceneBuilder scene = compose(&fixtures);
+  mjsKey* key = mjs_addKey(scene.spec());
+  set_name(key->element, "initial");
+  mjs_setDouble(key->qpos, env->data()->qpos, m->nq);
+  mjs_setDouble(key->ctrl, env->data()->ctrl, m->nu);
+  scene.compile();  // MuJoCo writes MJCF only of a compiled spec (and checks the keyframe's sizes)
+  return scene.to_mjcf();
+}
+
 // ---- the env ------------------------------------------------------------------------------------
 
 std::array<double, 4> grip_down_quat(double yaw) {
@@ -228,6 +261,9 @@ TabletopEnv::TabletopEnv(const TabletopTaskOptions& task, TaskInfo info, ModelPt
   base_geom_rgba_.assign(model_->geom_rgba, model_->geom_rgba + 4 * model_->ngeom);
   base_light_diffuse_.assign(model_->light_diffuse, model_->light_diffuse + 3 * model_->nlight);
   base_cam_pos_.assign(model_->cam_pos, model_->cam_pos + 3 * model_->ncam);
+  base_body_mass_.assign(model_->body_mass, model_->body_mass + model_->nbody);
+  base_body_inertia_.assign(model_->body_inertia, model_->body_inertia + 3 * model_->nbody);
+  base_geom_friction_.assign(model_->geom_friction, model_->geom_friction + 3 * model_->ngeom);
   for (const auto& s : task_.expert) {
     body(s.object);
     if (!s.target.empty()) body(s.target);
@@ -293,15 +329,26 @@ void TabletopEnv::randomize_appearance(Rng* rng) {
   std::copy(base_geom_rgba_.begin(), base_geom_rgba_.end(), model_->geom_rgba);
   std::copy(base_light_diffuse_.begin(), base_light_diffuse_.end(), model_->light_diffuse);
   std::copy(base_cam_pos_.begin(), base_cam_pos_.end(), model_->cam_pos);
+  std::copy(base_body_mass_.begin(), base_body_mass_.end(), model_->body_mass);
+  std::copy(base_body_inertia_.begin(), base_body_inertia_.end(), model_->body_inertia);
+  std::copy(base_geom_friction_.begin(), base_geom_friction_.end(), model_->geom_friction);
   // Always draw the same number of values so that switching a randomization on does not change
   // the placements of the same seed.
   for (const auto& o : task_.objects) {
-    const double u = rng->uniform();
+    const double u = rng->uniform(), mass = rng->uniform(-1, 1), friction = rng->uniform(-1, 1);
+    const int g = require_id(model_.get(), mjOBJ_GEOM, o.name, "task " + task_.name);
+    const int b = model_->geom_bodyid[g];
     if (options_.randomize_colors && !o.palette.empty()) {
       const auto& c = o.palette[std::min(o.palette.size() - 1, static_cast<size_t>(u * o.palette.size()))];
-      const int g = require_id(model_.get(), mjOBJ_GEOM, o.name, "task " + task_.name);
       for (int i = 0; i < 4; ++i) model_->geom_rgba[4 * g + i] = static_cast<float>(c[i]);
     }
+    // Mass and inertia scale together (same shape, other density).
+    const double k = 1.0 + options_.mass_jitter * mass;
+    model_->body_mass[b] = base_body_mass_[static_cast<size_t>(b)] * k;
+    for (int i = 0; i < 3; ++i)
+      model_->body_inertia[3 * b + i] = base_body_inertia_[static_cast<size_t>(3 * b + i)] * k;
+    model_->geom_friction[3 * g] =
+        base_geom_friction_[static_cast<size_t>(3 * g)] * (1.0 + options_.friction_jitter * friction);
   }
   const double light = 1.0 + options_.light_jitter * rng->uniform(-1, 1);
   for (int i = 0; i < 3 * model_->nlight; ++i)

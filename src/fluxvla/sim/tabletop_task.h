@@ -222,9 +222,14 @@ class TabletopTask final : public Task {
   const TaskInfo& info() const override { return info_; }
   std::unique_ptr<Env> make_env(const EnvOptions& options) const override;
   std::string scene_mjcf() const override;
+  std::string scene_mjcf_at(uint64_t seed) const override;
   const Options& options() const { return options_; }
 
  private:
+  // The task's scene; fixtures at `fixture_poses` ({x, y, z, yaw} by name) when given, else at
+  // the origin (reset places them).
+  SceneBuilder compose(const std::map<std::string, std::array<double, 4>>* fixture_poses) const;
+
   Options options_;
   TaskInfo info_;
   ModelPtr model_;  // compiled once; every env copies it
