@@ -3,9 +3,11 @@
 // save_episode() from the same frames; mistakes are errors that leave the dataset unchanged.
 #include "fluxvla/data/lerobot/writer.h"
 
+#include <cmath>
 #include <map>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/core/rng.h"
 #include "fluxvla/io/atomic_file_writer.h"
 #include "fluxvla/io/video_encoder.h"
 #include "test_support.h"
@@ -81,6 +83,36 @@ TEST_F(WriterTest, PreEncodedVideosGiveTheSameDatasetAsSaveEpisode) {
     }
     EXPECT_EQ(fluxvla::testing::read_tree(a), fluxvla::testing::read_tree(b));
   }
+}
+
+// The histogram path of the camera statistics against the generic one (every sampled pixel
+// value / 255 through compute_feature_stats, which sorts for the quantiles): order statistics are
+// identical, mean / std agree to rounding. 150 frames exercise LeRobot's frame sample (100 of them).
+TEST_F(WriterTest, CameraStatisticsFromHistogramsEqualTheSortedComputation) {
+  FLUXVLA_TEST_SEED_SCOPE(seed, 17);
+  Rng rng(seed);
+  const int64_t n = 150, h = 12, w = 10;
+  Array frames = Array::zeros(DType::kUInt8, {n, h, w, 3});
+  auto px = frames.mutable_span<uint8_t>();
+  for (size_t i = 0; i < px.size(); ++i)
+    px[i] = static_cast<uint8_t>(rng.uniform_int(i % 3 == 0 ? 20 : 0, i % 3 == 2 ? 90 : 255));
+  const FeatureStats fast = camera_statistics(frames, FormatVersion::kV30);
+  std::vector<double> values;
+  int64_t rows = 0;
+  // LeRobot's sample of 150 frames: 100 evenly spaced indices.
+  for (int64_t i = 0; i < 100; ++i) {
+    const int64_t f = std::llround(static_cast<double>(i) * (n - 1) / 99.0);
+    for (int64_t p = 0; p < h * w * 3; ++p) values.push_back(px[f * h * w * 3 + p] / 255.0);
+    rows += h * w;
+  }
+  const FeatureStats slow = compute_feature_stats(values, rows, 3, true);
+  for (const char* stat : {"min", "max", "q01", "q10", "q50", "q90", "q99"})
+    EXPECT_EQ(fast.get(stat), slow.get(stat)) << stat;
+  for (const char* stat : {"mean", "std"}) {
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(fast.get(stat)[c], slow.get(stat)[c], 1e-12) << stat << c;
+  }
+  EXPECT_EQ(fast.get("count"), (std::vector<double>{100}));
+  EXPECT_EQ(fast.shape, (Shape{3, 1, 1}));
 }
 
 TEST_F(WriterTest, MistakesAreErrorsAndLeaveTheDatasetAsItWas) {

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <nlohmann/json.hpp>
@@ -668,18 +669,68 @@ Array camera_frames(const FeatureSpec& f, const std::vector<uint8_t>& bytes, int
 }
 
 // Camera statistics as LeRobot computes them: per channel, values / 255, over its evenly spaced
-// frame sample; shape [3, 1, 1], count = the number of frames sampled.
+// frame sample; shape [3, 1, 1], count = the number of frames sampled. Computed from per-channel
+// histograms of the uint8 values (the pixels take only 256 values): min / max and the quantiles
+// (numpy's linear interpolation between order statistics) are exactly those of the sorted values,
+// the mean is exact (an integer sum), the std is summed over 256 terms. Measured: ~0.4 ms per
+// 224x224 frame instead of ~10 ms for sorting every sampled pixel.
 FeatureStats camera_stats(const Array& frames, bool quantiles) {
   const std::vector<int64_t> sample = sample_indices(frames.dim(0));
   const int64_t pixels = frames.dim(1) * frames.dim(2);
-  std::vector<double> values(sample.size() * pixels * 3);
+  std::array<std::array<int64_t, 256>, 3> hist{};
   const uint8_t* data = static_cast<const uint8_t*>(frames.raw());
-  size_t k = 0;
   for (const int64_t s : sample) {
-    for (int64_t p = 0; p < pixels * 3; ++p) values[k++] = data[s * pixels * 3 + p] / 255.0;
+    const uint8_t* p = data + s * pixels * 3;
+    for (int64_t i = 0; i < pixels; ++i) {
+      ++hist[0][p[3 * i]];
+      ++hist[1][p[3 * i + 1]];
+      ++hist[2][p[3 * i + 2]];
+    }
   }
-  FeatureStats cam =
-      compute_feature_stats(values, static_cast<int64_t>(sample.size() * pixels), 3, quantiles);
+  const int64_t n = static_cast<int64_t>(sample.size()) * pixels;
+  FeatureStats cam;
+  std::vector<double> lo(3), hi(3), mean(3), std_dev(3);
+  std::array<std::vector<double>, 5> q_values;
+  const double qs[5] = {0.01, 0.10, 0.50, 0.90, 0.99};
+  for (int c = 0; c < 3; ++c) {
+    const auto& h = hist[static_cast<size_t>(c)];
+    int first = 0, last = 255;
+    while (h[static_cast<size_t>(first)] == 0) ++first;
+    while (h[static_cast<size_t>(last)] == 0) --last;
+    lo[static_cast<size_t>(c)] = first / 255.0;
+    hi[static_cast<size_t>(c)] = last / 255.0;
+    int64_t sum = 0;
+    for (int k = 0; k < 256; ++k) sum += h[static_cast<size_t>(k)] * k;
+    const double m = static_cast<double>(sum) / 255.0 / static_cast<double>(n);
+    double var = 0;
+    for (int k = 0; k < 256; ++k) {
+      const double d = k / 255.0 - m;
+      var += static_cast<double>(h[static_cast<size_t>(k)]) * d * d;
+    }
+    mean[static_cast<size_t>(c)] = m;
+    std_dev[static_cast<size_t>(c)] = std::sqrt(var / static_cast<double>(n));
+    // The value of rank r (0-based) in sorted order.
+    auto at_rank = [&](int64_t r) {
+      int64_t seen = 0;
+      for (int k = 0; k < 256; ++k) {
+        seen += h[static_cast<size_t>(k)];
+        if (seen > r) return k / 255.0;
+      }
+      return 1.0;
+    };
+    for (int i = 0; i < 5; ++i) {
+      const double pos = qs[i] * static_cast<double>(n - 1);
+      const int64_t r = static_cast<int64_t>(std::floor(pos));
+      const double a = at_rank(r), b = r + 1 < n ? at_rank(r + 1) : a;
+      q_values[static_cast<size_t>(i)].push_back(a + (b - a) * (pos - static_cast<double>(r)));
+    }
+  }
+  cam.values = {
+      {"min", lo}, {"max", hi}, {"mean", mean}, {"std", std_dev}, {"count", {static_cast<double>(n)}}};
+  if (quantiles) {
+    const char* names[5] = {"q01", "q10", "q50", "q90", "q99"};
+    for (int i = 0; i < 5; ++i) cam.values[names[i]] = q_values[static_cast<size_t>(i)];
+  }
   cam.shape = {3, 1, 1};
   cam.values["count"] = {static_cast<double>(sample.size())};
   return cam;
