@@ -77,6 +77,28 @@ TEST_F(DatagenTest, FailingExpertsAreCountedAndTooManyFailuresAreAnError) {
   EXPECT_FALSE(fs::exists(dir_.path() / "fail")) << "no dataset after a failed run";
 }
 
+// x264 writes its settings into the stream (an SEI message): the preset must reach the encoder.
+TEST_F(DatagenTest, TheEncoderPresetReachesTheVideos) {
+  const auto x264_settings = [&](const std::string& name, std::optional<std::string> preset) {
+    DatagenOptions o = small(dir_.path() / name);
+    o.episodes = 1;
+    o.preset = std::move(preset);
+    run_datagen(testing::sim_registry(), o, "");
+    std::string settings;
+    for (const auto& [path, bytes] : fluxvla::testing::read_tree(dir_.path() / name)) {
+      if (path.size() < 4 || path.compare(path.size() - 4, 4, ".mp4") != 0) continue;
+      const size_t at = bytes.find("options: ");
+      EXPECT_NE(at, std::string::npos) << path;
+      if (at != std::string::npos) settings = bytes.substr(at, bytes.find('\0', at) - at);
+    }
+    EXPECT_FALSE(settings.empty()) << name << ": no video";
+    return settings;
+  };
+  // x264's presets differ in subpixel refinement: medium (its default) uses subme=7, ultrafast 0.
+  EXPECT_NE(x264_settings("default", std::nullopt).find("subme=7"), std::string::npos);
+  EXPECT_NE(x264_settings("ultrafast", "ultrafast").find("subme=0"), std::string::npos);
+}
+
 TEST_F(DatagenTest, RecordingsMatchTheirSteps) {
   const auto task = testing::shipped("cube_on_plate");
   EnvOptions eo;
@@ -103,6 +125,16 @@ TEST_F(DatagenTest, BadConfigurationsFailBeforeWriting) {
   o.codec = "av1";
   o.image_width = 48;
   FLUXVLA_EXPECT_THROW_WITH(o.validate(), ConfigError, ">= 64 for av1");
+  o = small(dir_.path() / "bad");
+  o.preset = "fastest";
+  FLUXVLA_EXPECT_THROW_WITH(o.validate(), ConfigError, "preset 'fastest'", "ultrafast");
+  o.codec = "av1";
+  o.preset = "14";
+  FLUXVLA_EXPECT_THROW_WITH(o.validate(), ConfigError, "preset '14'", "0 ... 13");
+  o.preset = "12x";
+  FLUXVLA_EXPECT_THROW_WITH(o.validate(), ConfigError, "preset '12x'");
+  o.preset = "12";
+  EXPECT_NO_THROW(o.validate());
   o = small(dir_.path() / "bad");
   o.tasks = {"no_such_task.yaml"};
   FLUXVLA_EXPECT_THROW_WITH(run_datagen(testing::sim_registry(), o, ""), IoError, "no_such_task.yaml");

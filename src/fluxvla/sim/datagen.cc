@@ -4,6 +4,8 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +13,7 @@
 #include <fstream>
 #include <map>
 #include <set>
+#include <string_view>
 #include <thread>
 
 #include <fmt/format.h>
@@ -48,6 +51,28 @@ const char* const kFrameKeys[] = {"observation.state",
 
 }  // namespace
 
+namespace {
+
+void validate_preset(const std::string& codec, const std::string& preset) {
+  if (codec == "av1") {
+    int value = -1;
+    const auto [end, ec] = std::from_chars(preset.data(), preset.data() + preset.size(), value);
+    if (ec != std::errc() || end != preset.data() + preset.size() || value < 0 || value > 13)
+      throw ConfigError(fmt::format("preset '{}': SVT-AV1 presets are 0 ... 13 (higher is faster)", preset));
+    return;
+  }
+  static const std::array<std::string_view, 10> x264 = {"ultrafast", "superfast", "veryfast", "faster",
+                                                        "fast",      "medium",    "slow",     "slower",
+                                                        "veryslow",  "placebo"};
+  if (std::find(x264.begin(), x264.end(), preset) == x264.end())
+    throw ConfigError(
+        fmt::format("preset '{}': x264 presets are ultrafast, superfast, veryfast, faster, fast, "
+                    "medium, slow, slower, veryslow, placebo",
+                    preset));
+}
+
+}  // namespace
+
 void DatagenOptions::validate() const {
   if (tasks.empty()) throw ConfigError("tasks: at least one task config");
   if (episodes < 1) throw ConfigError(fmt::format("episodes = {}: must be >= 1", episodes));
@@ -70,6 +95,7 @@ void DatagenOptions::validate() const {
   }
   if (!(max_attempts_factor >= 1)) throw ConfigError("max_attempts_factor: must be >= 1");
   if (crf < 0 || crf > 63) throw ConfigError(fmt::format("crf = {}: must be in [0, 63]", crf));
+  if (preset) validate_preset(codec, *preset);
   if (waypoint_noise < 0 || action_noise < 0 || light_jitter < 0 || camera_jitter < 0 || mass_jitter < 0 ||
       friction_jitter < 0)
     throw ConfigError("noise and jitter values must be >= 0");
@@ -175,6 +201,7 @@ io::VideoEncoderOptions video_options(const DatagenOptions& o, double fps) {
   io::VideoEncoderOptions v;
   v.codec = o.codec == "h264" ? io::VideoCodec::kH264 : io::VideoCodec::kAv1;
   v.crf = static_cast<int>(o.crf);
+  v.preset = o.preset;
   v.fps = static_cast<int>(std::lround(fps));
   v.num_threads = 1;  // one core per worker; also keeps the encoder's output deterministic
   return v;

@@ -52,6 +52,7 @@ struct DatagenOptions {
   double action_noise = 0.0;
   std::string codec = "av1";  // av1 (LeRobot's default) | h264
   int64_t crf = 30;
+  std::optional<std::string> preset;  // null: the encoder's default (SVT-AV1 1.4: 10; x264: medium)
   bool progress = true;
 
   template <class V>
@@ -76,6 +77,9 @@ struct DatagenOptions {
     v.field("action_noise", &action_noise, "Expert action noise std (normalized units).");
     v.field("codec", &codec, "Video codec: av1 | h264.");
     v.field("crf", &crf, "Video constant rate factor.");
+    v.field("preset", &preset,
+            "Encoder speed preset (null: the encoder's default). av1: SVT-AV1 0-13, higher is faster "
+            "(12 encodes ~2.4x faster than the default 10 at larger files); h264: ultrafast ... veryslow.");
     v.field("progress", &progress, "A progress line with ETA on stderr.");
   }
   void validate() const;
