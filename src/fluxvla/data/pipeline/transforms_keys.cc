@@ -1,4 +1,4 @@
-// SelectKeys and RenameKeys.
+// SelectKeys, RenameKeys and ConcatKeys.
 #include <algorithm>
 #include <set>
 
@@ -63,6 +63,70 @@ class RenameKeys final : public Transform {
   Options o_;
 };
 
+struct ConcatKeysOptions {
+  std::vector<std::string> keys;
+  std::string out;
+  bool keep_inputs = false;
+  template <class V>
+  void visit(V& v) {
+    v.required("keys", &keys, "Keys to join along their last axis, in this order (same leading shape).");
+    v.required("out", &out, "Key of the result (may be one of `keys`: it is replaced).");
+    v.field("keep_inputs", &keep_inputs, "Keep the input keys (default: remove them).");
+  }
+  void validate() const {
+    if (keys.size() < 2) throw ConfigError("keys: at least two keys to concatenate");
+    if (std::set<std::string>(keys.begin(), keys.end()).size() != keys.size())
+      throw ConfigError("keys: a key is listed twice");
+  }
+};
+
+// Why: a state-based policy often conditions on more than the proprioceptive state (object
+// poses read from the simulator, a goal): joining them into observation.state lets every family
+// use them without a model change. The result is float32; `<key>_is_pad` of the first key is
+// kept (the keys share their time window).
+class ConcatKeys final : public Transform {
+ public:
+  using Options = ConcatKeysOptions;
+  ConcatKeys(Options o, const TransformEnv&) : o_(std::move(o)) {}
+  void apply(Sample& sample, TransformContext&) const override {
+    std::vector<Array> parts;
+    for (const std::string& k : o_.keys) parts.push_back(sample.array(k).to(DType::kFloat32));
+    Shape lead(parts[0].shape().begin(), parts[0].shape().end() - (parts[0].ndim() > 0 ? 1 : 0));
+    int64_t total = 0;
+    for (size_t i = 0; i < parts.size(); ++i) {
+      const Array& a = parts[i];
+      const Shape l(a.shape().begin(), a.shape().end() - (a.ndim() > 0 ? 1 : 0));
+      if (a.ndim() == 0 || l != lead) {
+        throw InvalidArgument(
+            fmt::format("ConcatKeys: '{}' is {} but '{}' is {}: the shapes must agree "
+                        "except in the last axis",
+                        o_.keys[i], a.describe(), o_.keys[0], parts[0].describe()));
+      }
+      total += a.dim(-1);
+    }
+    Shape shape = lead;
+    shape.push_back(total);
+    Array out = Array::uninitialized(DType::kFloat32, shape);
+    float* dst = out.mutable_span<float>().data();
+    const int64_t rows = total == 0 ? 0 : out.numel() / total;
+    for (int64_t r = 0; r < rows; ++r) {
+      for (const Array& a : parts) {
+        const int64_t d = a.dim(-1);
+        const float* src = a.span<float>().data() + r * d;
+        dst = std::copy(src, src + d, dst);
+      }
+    }
+    if (!o_.keep_inputs) {
+      for (const std::string& k : o_.keys)
+        if (k != o_.out) sample.erase(k);
+    }
+    sample.set(o_.out, std::move(out));
+  }
+
+ private:
+  Options o_;
+};
+
 }  // namespace
 
 std::vector<std::string> camera_keys(const Sample& sample, const std::vector<std::string>& keys) {
@@ -80,6 +144,8 @@ std::vector<std::string> camera_keys(const Sample& sample, const std::vector<std
 void register_key_transforms(Registry& registry) {
   registry.add<Transform, RenameKeys>("RenameKeys", "Renames keys in place ({old: new}).");
   registry.add<Transform, SelectKeys>("SelectKeys", "Keeps only the listed keys.");
+  registry.add<Transform, ConcatKeys>(
+      "ConcatKeys", "Joins keys along their last axis into one float32 key (state + object poses).");
 }
 
 }  // namespace fluxvla::data
