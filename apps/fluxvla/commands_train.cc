@@ -190,40 +190,73 @@ void add_eval_command(CLI::App* app) {
   struct EvalArgs {
     std::string artifact, config, out;
     std::vector<std::string> overrides;
+    int64_t workers = 0, video = -1;
+    bool resume = false, no_progress = false;
   };
   auto a = std::make_shared<EvalArgs>();
   auto* eval = app->add_subcommand(
       "eval",
       "Evaluate an exported artifact with the `eval` section of --config (default: the artifact's own\n"
-      "config). Results: <run>/eval/<checkpoint>/summary.json (or --out).");
-  eval->add_option("artifact", a->artifact, "Artifact folder (runs/<name>/artifact)")->required();
+      "config): OfflineActionError (action error on held-out episodes) or SimEvaluator (closed loop in the\n"
+      "built-in simulator; docs/eval.md). Results: <run>/eval/<checkpoint>/ (or --out): summary.json, and "
+      "for\n"
+      "closed loop also tasks.json, episodes.jsonl, report.html, videos/, workers/ (per-worker logs).\n"
+      "Exit status 1 when a worker crashed (its unfinished episodes are listed; --resume completes the "
+      "run).");
+  eval->add_option("artifact", a->artifact, "Artifact folder (runs/<name>/artifact)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
   eval->add_option("--config", a->config, "Config whose `eval` section to run")->check(CLI::ExistingFile);
   eval->add_option("--set", a->overrides, "Override a value of --config: path=value (repeatable).")
       ->take_all();
   eval->add_option("--out", a->out, "Output folder (default: <artifact>/../eval/<checkpoint>).");
+  eval->add_option(
+          "--workers", a->workers,
+          "Closed loop: worker processes (default: the config's; results are identical for any number).")
+      ->check(CLI::PositiveNumber);
+  eval->add_option("--video", a->video,
+                   "Closed loop: rollout videos recorded per task (default: the config's).")
+      ->check(CLI::NonNegativeNumber);
+  eval->add_flag(
+      "--resume", a->resume,
+      "Closed loop: continue an interrupted evaluation in the same output folder (the plan must match).");
+  eval->add_flag("--no-progress", a->no_progress, "No progress line on stderr.");
   eval->callback([a] {
     Registry registry;
     register_all_modules(&registry);
     models::set_compute_threads(1);
-    train::Policy policy = train::load_policy(registry, a->artifact);
     ConfigValue eval_cfg;
+    fs::path config_dir;
     if (!a->config.empty()) {
       ConfigLoadOptions o;
       o.overrides = a->overrides;
       const ConfigValue root = load_config(a->config, o);
       if (const ConfigValue* e = root.find("eval")) eval_cfg = *e;
-    } else if (const ConfigValue* e = policy.config.find("eval")) {
-      eval_cfg = *e;
+      config_dir = fs::path(a->config).parent_path();
+    } else {
+      ConfigLoadOptions o;
+      o.overrides = a->overrides;
+      const ConfigValue root = load_config((fs::path(a->artifact) / "config.resolved.yaml").string(), o);
+      if (const ConfigValue* e = root.find("eval")) eval_cfg = *e;
     }
     if (eval_cfg.is_null())
-      throw ConfigError("eval: no `eval` section ({type: OfflineActionError, ...}) to run");
+      throw ConfigError("eval: no `eval` section ({type: OfflineActionError | SimEvaluator, ...}) to run");
     std::unique_ptr<eval::Evaluator> evaluator = registry.build<eval::Evaluator>(eval_cfg, "eval");
-    const fs::path out = !a->out.empty()
-                             ? fs::path(a->out)
-                             : fs::path(a->artifact).parent_path() / "eval" /
-                                   policy.manifest.info.value("checkpoint", std::string("artifact"));
-    const nlohmann::ordered_json summary = evaluator->evaluate(registry, policy, out);
+    std::string checkpoint = "artifact";
+    if (const train::ArtifactManifest m = train::read_manifest(a->artifact);
+        !m.info.value("checkpoint", std::string()).empty())
+      checkpoint = m.info.value("checkpoint", std::string());
+    const fs::path out =
+        !a->out.empty() ? fs::path(a->out) : fs::path(a->artifact).parent_path() / "eval" / checkpoint;
+    eval::EvalContext ctx = eval::make_eval_context(registry, a->artifact, out);
+    ctx.config_dir = config_dir;
+    if (a->workers > 0) ctx.workers = a->workers;
+    if (a->video >= 0) ctx.videos = a->video;
+    ctx.resume = a->resume;
+    ctx.progress = !a->no_progress;
+    const nlohmann::ordered_json summary = evaluator->evaluate(registry, ctx);
     std::printf("%s\nwrote %s\n", summary.dump(2).c_str(), (out / "summary.json").c_str());
+    if (fs::exists(out / "report.html")) std::printf("report: %s\n", (out / "report.html").c_str());
   });
 }
 

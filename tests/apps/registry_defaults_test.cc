@@ -94,6 +94,8 @@ std::map<std::string, std::string> required_values(const std::string& dataset_ro
       {"Transform/PadDim", "dims: {action: 8}"},
       {"Transform/RenameKeys", "mapping: {observation.images.top: observation.images.agentview}"},
       {"Transform/SelectKeys", "keys: [action]"},
+      {"Transform/ConcatKeys", "keys: [observation.state, action], out: observation.state"},
+      {"Evaluator/SimEvaluator", "tasks: [lift_cube]"},
       {"Transform/Tokenize", "tokenizer: {type: ByteLevelBPE, tokenizer_path: " + bpe + "}"},
       {"Task/TabletopTask",
        "name: t, instructions: [lift it], regions: {r: {x: [0, 0.05], y: [0, 0.05]}}, objects: [{name: cube, "

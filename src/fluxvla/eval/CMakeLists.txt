@@ -1,7 +1,13 @@
-# fluxvla::eval — evaluators on exported artifacts (offline action error; closed-loop simulation
-# evaluators as they land). libtorch through the models it runs.
+# fluxvla::eval — evaluators on exported artifacts: offline action error, and closed-loop
+# rollouts in the built-in simulator (SimEvaluator: episodes, workers, results, report).
+# libtorch through the models it runs.
 fluxvla_add_library(eval
   SOURCES
+    closed_loop.cc
+    embodiment.cc
+    episode_results.cc
     offline_action_error.cc
-  PUBLIC_LIBS fluxvla::train)
+    sharded_evaluation.cc
+    sim_evaluator.cc
+  PUBLIC_LIBS fluxvla::train fluxvla::sim fluxvla::io)
 fluxvla_use_torch(fluxvla_eval)

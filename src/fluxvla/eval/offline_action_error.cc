@@ -38,8 +38,9 @@ class OfflineActionError final : public Evaluator {
   using Options = OfflineActionErrorOptions;
   explicit OfflineActionError(Options o) : o_(std::move(o)) {}
 
-  nlohmann::ordered_json evaluate(const Registry& registry, train::Policy& policy,
-                                  const std::filesystem::path& out_dir) override {
+  nlohmann::ordered_json evaluate(const Registry& registry, const EvalContext& context) override {
+    train::Policy policy = context.load_policy();
+    const std::filesystem::path& out_dir = context.out_dir;
     const ConfigValue* data = policy.config.find("data");
     if (data == nullptr) throw FormatError("artifact config has no `data` section");
     ConfigValue dataset = o_.dataset.is_null() ? *data->find("dataset") : o_.dataset;
@@ -146,10 +147,18 @@ class OfflineActionError final : public Evaluator {
 
 }  // namespace
 
-void register_eval(Registry& registry) {
-  registry.declare_category<Evaluator>("Policy evaluations on an exported artifact.", "eval");
+void register_offline_evaluators(Registry& registry) {
   registry.add<Evaluator, OfflineActionError>(
       "OfflineActionError", "Action L1 / MSE per dimension in robot units on held-out episodes (offline).");
+}
+
+EvalContext make_eval_context(const Registry& registry, const std::filesystem::path& artifact,
+                              const std::filesystem::path& out_dir) {
+  EvalContext c;
+  c.artifact = artifact;
+  c.out_dir = out_dir;
+  c.load_policy = [&registry, artifact] { return train::load_policy(registry, artifact); };
+  return c;
 }
 
 }  // namespace fluxvla::eval

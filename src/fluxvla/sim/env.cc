@@ -8,12 +8,12 @@
 
 namespace fluxvla::sim {
 
-namespace {
-
 std::string observation_camera_name(const std::string& model_name) {
   const size_t slash = model_name.rfind('/');
   return slash == std::string::npos ? model_name : model_name.substr(slash + 1);
 }
+
+namespace {
 
 Array& array_slot(Sample* out, const std::string& key, DType dtype, const Shape& shape) {
   SampleValue* v = out->find(key);

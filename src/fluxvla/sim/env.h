@@ -91,6 +91,9 @@ struct ExpertOptions {
 
 class Env;
 
+// The observation name of a model camera: the part after the last '/' ("robot/wrist" -> "wrist").
+std::string observation_camera_name(const std::string& model_name);
+
 // A scripted policy. act() writes the next action (info().action_dim values) and returns false
 // when it gives up (a phase timed out): the episode then counts as a failure.
 class Expert {

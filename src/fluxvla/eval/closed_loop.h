@@ -1,0 +1,81 @@
+// Closed-loop rollouts of an artifact policy in a simulated environment (issue 15 "Rollout").
+//
+// ClosedLoopPolicy: the inference path of an exported artifact for one control loop: the online
+// adapter (the training windows and transforms, statistics from the artifact), the collator, the
+// model, and the inverse transforms. predict_chunk(observation) returns the next H actions in
+// robot space (denormalized, delta actions undone, padding cut): float32 [H, D].
+//
+// run_sim_episode(): reset(seed) -> settle_steps no-op actions -> repeat {predict H, execute the
+// first K} until success (checked after every step), the horizon, or a non-finite action. The
+// adapter's history is cleared at the episode start, and each chunk's sampling noise is seeded
+// from the episode seed and the chunk number, so an episode is a function of (policy, task,
+// seed, options) alone: bit-identical on one build whatever process or worker runs it.
+// Not thread-safe: one ClosedLoopPolicy and Env per control loop.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fluxvla/core/registry.h"
+#include "fluxvla/core/sample.h"
+#include "fluxvla/data/pipeline/collator.h"
+#include "fluxvla/data/pipeline/online_adapter.h"
+#include "fluxvla/eval/embodiment.h"
+#include "fluxvla/eval/episode_results.h"
+#include "fluxvla/models/vla.h"
+#include "fluxvla/sim/env.h"
+#include "fluxvla/train/artifact.h"
+
+namespace fluxvla::eval {
+
+// Optional reordering between the environment's and the policy's state / action vectors.
+struct EmbodimentMapping {
+  std::optional<EmbodimentMap> state;   // env observation.state -> policy
+  std::optional<EmbodimentMap> action;  // policy action -> env
+};
+
+class ClosedLoopPolicy {
+ public:
+  // `fps`: the control rate the observations arrive at (the environment's); `predict`: sampling
+  // options (denoising steps; RTC modes are the runtime's, not used here).
+  ClosedLoopPolicy(const Registry& registry, train::Policy policy, double fps,
+                   models::PredictOptions predict = {});
+
+  void reset();  // a new episode: history cleared
+  // `observation`: one time step (cameras, state, task, ...); `noise_seed`: this chunk's seed.
+  Array predict_chunk(const Sample& observation, uint64_t noise_seed);
+
+  const train::Policy& policy() const { return policy_; }
+  // Cameras the policy reads (observation names: "agentview", "wrist").
+  const std::vector<std::string>& cameras() const { return cameras_; }
+  // Dimension of a raw feature in the artifact's statistics (0 when absent).
+  int64_t stats_dim(const std::string& key) const;
+  int64_t action_horizon() const { return policy_.env.action_horizon; }
+
+ private:
+  train::Policy policy_;
+  std::unique_ptr<data::OnlineAdapter> adapter_;
+  std::shared_ptr<const data::Collator> collator_;
+  models::PredictOptions predict_;
+  std::vector<std::string> cameras_;
+};
+
+struct RolloutOptions {
+  int64_t execute_steps = 0;        // K in [1, H]; 0: the whole chunk (H)
+  int64_t settle_steps = 0;         // no-op steps after reset, before the policy acts
+  std::vector<double> noop_action;  // the settle action (empty: zeros)
+  int64_t horizon = 0;              // control steps before failure; 0: the task's
+  std::string video_camera;  // camera of recorded rollouts ("": the task's first), at the env's image size
+};
+
+// One episode. `video_path` (relative to `out_dir`) non-empty: the rollout is rendered from
+// options.video_camera each step and written there as H.264 mp4.
+EpisodeResult run_sim_episode(sim::Env& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
+                              const EpisodeSpec& spec, const RolloutOptions& options,
+                              const std::filesystem::path& out_dir, const std::string& video_path);
+
+}  // namespace fluxvla::eval

@@ -1,0 +1,162 @@
+"""Closed-loop evaluation through the CLI (issue 15): a state-based MlpPolicy trained briefly on
+scripted-expert demos of lift_cube, evaluated by SimEvaluator in the built-in simulator.
+
+Checked: rollouts are deterministic and identical for 1 or 2 workers and either sharding; the
+summary's rates and Wilson intervals against scipy's binomtest; a crashed worker is reported with
+its unfinished episodes and --resume completes the run to the same results; --resume refuses a
+changed plan; videos decode with PyAV with one frame per step (plus the first); clear errors for
+bad configs. The closed-loop success of a fully trained policy is a documented run (docs/eval.md),
+not a test: it takes minutes.
+"""
+import json
+import os
+import subprocess
+
+import av
+import pytest
+from scipy.stats import binomtest
+
+from conftest import SOURCE_DIR
+
+CONFIG = SOURCE_DIR / "configs" / "mlp" / "mlp_state_lift_cube.yaml"
+TRIALS = 6
+
+
+def run(cmd, check=True, env=None):
+    proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, cwd=SOURCE_DIR,
+                          env={**os.environ, **(env or {})})
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+    return proc
+
+
+@pytest.fixture(scope="module")
+def artifact(fluxvla_bin, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("eval")
+    datagen = tmp / "datagen.yaml"
+    datagen.write_text(
+        "datagen:\n"
+        f"  tasks: [{SOURCE_DIR / 'configs' / 'sim' / 'tasks' / 'lift_cube.yaml'}]\n"
+        "  episodes: 6\n  workers: 1\n  cameras: []\n  progress: false\n"
+        f"  out: {tmp / 'demos'}\n")
+    run([fluxvla_bin, "datagen", "sim", datagen])
+    run([fluxvla_bin, "train", CONFIG, "--run-dir", tmp / "run", "--no-eval", "--set", f"dataset_root={tmp / 'demos'}",
+         "--set", "train.max_steps=60", "--set", "train.checkpoint.every_steps=60", "--set", "train.log_every_steps=30"])
+    return tmp / "run" / "artifact"
+
+
+def evaluate(fluxvla_bin, artifact, out, *sets, extra=(), check=True, env=None):
+    cmd = [fluxvla_bin, "eval", artifact, "--config", CONFIG, "--out", out, "--no-progress",
+           "--set", f"eval.trials={TRIALS}", "--set", "eval.videos=0"]
+    for s in sets:
+        cmd += ["--set", s]
+    return run(cmd + list(extra), check=check, env=env)
+
+
+def outcomes(out):
+    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in r.items() if k not in ("duration_s", "worker")} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def reference(fluxvla_bin, artifact, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "eval"
+    evaluate(fluxvla_bin, artifact, out, extra=["--workers", "1"])
+    return out
+
+
+def test_rollouts_are_identical_for_any_worker_count_and_sharding(fluxvla_bin, artifact, reference, tmp_path):
+    ref = outcomes(reference)
+    assert [r["index"] for r in ref] == list(range(TRIALS))
+    assert [r["seed"] for r in ref] == [1000000 + k for k in range(TRIALS)]
+    assert len({r["state_digest"] for r in ref}) == TRIALS  # the episodes really differ
+    for workers, shard in [(2, "episode"), (2, "task"), (1, "episode")]:
+        out = tmp_path / f"w{workers}-{shard}"
+        evaluate(fluxvla_bin, artifact, out, f"eval.shard_by={shard}", extra=["--workers", str(workers)])
+        assert outcomes(out) == ref, (workers, shard)
+        workers_used = {json.loads(line)["worker"] for line in (out / "episodes.jsonl").read_text().splitlines()}
+        assert workers_used == ({0, 1} if workers == 2 and shard == "episode" else {0})
+
+
+def test_summary_counts_and_wilson_interval_match_scipy(reference):
+    summary = json.loads((reference / "summary.json").read_text())
+    rows = outcomes(reference)
+    k = sum(r["success"] for r in rows)
+    assert summary["status"] == "complete"
+    assert summary["episodes"] == TRIALS and summary["successes"] == k
+    ci = binomtest(k, TRIALS).proportion_ci(confidence_level=0.95, method="wilson")
+    assert summary["wilson95"] == pytest.approx([ci.low, ci.high], abs=1e-9)
+    tasks = json.loads((reference / "tasks.json").read_text())
+    assert [t["task"] for t in tasks] == ["lift_cube"] and tasks[0]["successes"] == k
+    assert summary["suites"]["spatial"]["episodes"] == TRIALS
+    assert tasks[0]["mean_steps"] == pytest.approx(sum(r["steps"] for r in rows) / TRIALS)
+    for r in rows:
+        assert r["success"] == (r["failure"] == "")
+        assert r["steps"] <= 120  # lift_cube's horizon
+        assert r["chunks"] == -(-r["steps"] // 5)  # K = 5 actions per chunk (ceil)
+
+
+def test_crashed_worker_is_reported_and_resume_completes(fluxvla_bin, artifact, reference, tmp_path):
+    out = tmp_path / "crash"
+    proc = evaluate(fluxvla_bin, artifact, out, extra=["--workers", "2"], check=False,
+                    env={"FLUXVLA_EVAL_FAULT": "abort:3"})
+    assert proc.returncode == 1, proc.stderr
+    assert "worker 1 killed by signal 6" in proc.stderr
+    assert "lift_cube#3, lift_cube#5" in proc.stderr and "--resume" in proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "incomplete" and summary["unfinished_episodes"] == 2
+    assert [e["trial"] for e in summary["crashed"][0]["unfinished"]] == [3, 5]
+    assert "aborting before episode 3" in summary["crashed"][0]["error"]
+    assert summary["episodes"] == TRIALS - 2  # finished ones are kept, not dropped
+    resumed = evaluate(fluxvla_bin, artifact, out, extra=["--workers", "2", "--resume"])
+    assert "resuming: 4 of 6 episodes already recorded" in resumed.stderr
+    assert outcomes(out) == outcomes(reference)
+    assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+
+
+def test_resume_refuses_a_different_plan(fluxvla_bin, artifact, reference, tmp_path):
+    out = tmp_path / "plan"
+    evaluate(fluxvla_bin, artifact, out)
+    proc = evaluate(fluxvla_bin, artifact, out, "eval.execute_steps=3", extra=["--resume"], check=False)
+    assert proc.returncode != 0
+    assert "different `execute_steps`" in proc.stderr and "plan.json" in proc.stderr
+
+
+def test_videos_decode_with_one_frame_per_step(fluxvla_bin, artifact, tmp_path):
+    out = tmp_path / "video"
+    evaluate(fluxvla_bin, artifact, out, "eval.trials=2", extra=["--video", "1"])
+    rows = outcomes(out)
+    assert rows[0]["video"] == "videos/lift_cube/trial_000.mp4" and rows[1]["video"] == ""
+    with av.open(str(out / rows[0]["video"])) as f:
+        frames = [fr.to_ndarray(format="rgb24") for fr in f.decode(video=0)]
+    assert len(frames) == rows[0]["steps"] + 1  # the reset state, then one per step
+    assert frames[0].shape == (224, 224, 3) and frames[0].std() > 5  # a rendered scene, not a blank
+    html = (out / "report.html").read_text()
+    assert '<video src="videos/lift_cube/trial_000.mp4"' in html
+    assert html.count('class="bar"') == 1
+
+
+@pytest.mark.parametrize("sets, needles", [
+    (["eval.execute_steps=50"], ["execute_steps 50 exceeds the policy's action horizon 10"]),
+    (["eval.tasks=[lift_cub]"], ["no task config 'lift_cub'", "did you mean 'lift_cube'"]),
+    (["eval.suite=nosuch", "eval.tasks=[]"], ["no task of suite 'nosuch'", "spatial"]),
+    (["eval.trials=0"], ["trials: must be >= 1"]),
+    (["eval.embodiment={env: gr2, policy: panda_eef}"], ["unknown embodiment convention 'gr2'"]),
+    (["eval.embodiment={env: [{eef_pos: 3}], policy: panda_eef}"], ["part 'eef_rotvec'", "missing"]),
+    (["eval.shard_by=random"], ["shard_by: 'random' is not episode | task"]),
+    (["eval.trial=3"], ["trial"]),  # unknown key
+])
+def test_bad_configs_fail_clearly(fluxvla_bin, artifact, tmp_path, sets, needles):
+    proc = evaluate(fluxvla_bin, artifact, tmp_path / "bad", *sets, check=False)
+    assert proc.returncode != 0
+    for n in needles:
+        assert n in proc.stderr, proc.stderr
+
+
+def test_policy_without_the_tasks_camera_is_refused(fluxvla_bin, artifact, tmp_path):
+    # A camera policy evaluated on a task that lacks its camera names the camera.
+    resolved = (artifact / "config.resolved.yaml").read_text()
+    assert "observation.images" not in resolved  # this artifact is state-only: no camera needed
+    proc = evaluate(fluxvla_bin, artifact, tmp_path / "cam", "eval.video_camera=nosuch", extra=["--video", "1"],
+                    check=False)
+    assert proc.returncode != 0 and "nosuch" in proc.stderr
