@@ -96,6 +96,7 @@ std::map<std::string, std::string> required_values(const std::string& dataset_ro
       {"Transform/SelectKeys", "keys: [action]"},
       {"Transform/ConcatKeys", "keys: [observation.state, action], out: observation.state"},
       {"Evaluator/SimEvaluator", "tasks: [lift_cube]"},
+      {"Evaluator/EnvBridgeEvaluator", "endpoint: tcp://127.0.0.1:5600"},
       {"Transform/Tokenize", "tokenizer: {type: ByteLevelBPE, tokenizer_path: " + bpe + "}"},
       {"Task/TabletopTask",
        "name: t, instructions: [lift it], regions: {r: {x: [0, 0.05], y: [0, 0.05]}}, objects: [{name: cube, "

@@ -160,3 +160,151 @@ def test_policy_without_the_tasks_camera_is_refused(fluxvla_bin, artifact, tmp_p
     proc = evaluate(fluxvla_bin, artifact, tmp_path / "cam", "eval.video_camera=nosuch", extra=["--video", "1"],
                     check=False)
     assert proc.returncode != 0 and "nosuch" in proc.stderr
+
+
+# ---- the environment bridge (EnvBridgeEvaluator + tools/envbridge/envbridge_server.py) ----------
+
+import sys  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+
+import msgpack  # noqa: E402
+import numpy as np  # noqa: E402
+import zmq  # noqa: E402
+
+SERVER = SOURCE_DIR / "tools" / "envbridge" / "envbridge_server.py"
+
+
+def bridge_sets(*extra):
+    server = f'[{sys.executable}, {SERVER}, --bind, "{{endpoint}}", --env, toy_reach]'
+    return ["eval.type=EnvBridgeEvaluator", f"eval.server={server}", "eval.tasks=[toy_reach]",
+            "eval.startup_timeout_ms=30000", *extra]
+
+
+def bridge_eval(fluxvla_bin, artifact, out, *sets, extra=(), check=True):
+    cmd = [fluxvla_bin, "eval", artifact, "--config", CONFIG, "--out", out, "--no-progress",
+           "--set", f"eval.trials={TRIALS}", "--set", "eval.videos=0"]
+    for s in bridge_sets(*sets):
+        cmd += ["--set", s]
+    return run(cmd + list(extra), check=check)
+
+
+def test_bridge_rollouts_are_deterministic_over_workers(fluxvla_bin, artifact, tmp_path):
+    runs = []
+    for workers in (1, 2):
+        out = tmp_path / f"bridge{workers}"
+        bridge_eval(fluxvla_bin, artifact, out, extra=["--workers", str(workers)])
+        runs.append(outcomes(out))
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["evaluator"] == "EnvBridgeEvaluator" and summary["status"] == "complete"
+        assert summary["suites"]["toy"]["episodes"] == TRIALS
+    assert runs[0] == runs[1]
+    assert len({r["state_digest"] for r in runs[0]}) == TRIALS
+    for r in runs[0]:
+        assert r["steps"] <= 60  # the toy env's horizon from its spec
+        assert r["instruction"] == "reach the red cube"
+        assert r["success"] == (r["failure"] == "")
+
+
+def test_bridge_videos_come_from_the_observation_images(fluxvla_bin, artifact, tmp_path):
+    out = tmp_path / "bridge-video"
+    bridge_eval(fluxvla_bin, artifact, out, "eval.trials=1", extra=["--video", "1"])
+    row = outcomes(out)[0]
+    with av.open(str(out / row["video"])) as f:
+        frames = [fr.to_ndarray(format="rgb24") for fr in f.decode(video=0)]
+    assert len(frames) == row["steps"] + 1 and frames[0].shape == (96, 96, 3)
+
+
+def test_bridge_errors_name_the_task_and_the_server(fluxvla_bin, artifact, tmp_path):
+    proc = bridge_eval(fluxvla_bin, artifact, tmp_path / "b1", "eval.tasks=[toy_reac]", check=False)
+    assert proc.returncode != 0
+    assert "offers no task 'toy_reac'" in proc.stderr and "did you mean 'toy_reach'" in proc.stderr
+    bad = '[/nonexistent/python, x, "{endpoint}"]'
+    proc = bridge_eval(fluxvla_bin, artifact, tmp_path / "b2", f"eval.server={bad}", check=False)
+    assert proc.returncode != 0 and "/nonexistent/python" in proc.stderr
+    proc = bridge_eval(fluxvla_bin, artifact, tmp_path / "b3", "eval.server=[python, x]", check=False)
+    assert proc.returncode != 0 and 'must contain "{endpoint}"' in proc.stderr
+
+
+def fake_server(endpoint, replies):
+    """A REP server answering each request with the next raw bytes of `replies`."""
+    ctx = zmq.Context()
+    sock = ctx.socket(zmq.REP)
+    sock.bind(endpoint)
+
+    def loop():
+        for reply in replies:
+            if not sock.poll(20000):
+                break
+            sock.recv()
+            sock.send(reply)
+        sock.close()
+    t = threading.Thread(target=loop, daemon=True)
+    t.start()
+    return t
+
+
+def test_malformed_replies_are_named_errors(fluxvla_bin, artifact, tmp_path):
+    spec = msgpack.packb({"protocol": 1, "tasks": ["t"], "action_dim": 7, "control_hz": 20.0, "horizon": 5,
+                          "observation": {}}, use_bin_type=True)
+    cases = [
+        ([b"\xc1garbage"], "not a msgpack message"),
+        ([msgpack.packb([1, 2])], "expected a msgpack map"),
+        ([msgpack.packb({"protocol": 2})], "protocol 2"),
+        ([spec, spec, msgpack.packb({"observation": {"observation.state": {"__ndarray__": True, "data": b"xx"}}},
+                                    use_bin_type=True)], "observation.state"),
+        ([spec, spec, msgpack.packb({"error": {"code": "env_error", "message": "boom"}})], "env_error: boom"),
+    ]
+    for k, (replies, needle) in enumerate(cases):
+        endpoint = f"ipc://{tmp_path}/fake{k}.sock"
+        t = fake_server(endpoint, replies)
+        proc = run([fluxvla_bin, "eval", artifact, "--config", CONFIG, "--out", tmp_path / f"m{k}", "--no-progress",
+                    "--set", "eval.type=EnvBridgeEvaluator", "--set", f"eval.endpoint={endpoint}",
+                    "--set", "eval.tasks=[t]", "--set", "eval.trials=1", "--set", "eval.workers=1",
+                    "--set", "eval.videos=0", "--set", "eval.timeout_ms=5000",
+                    "--set", "eval.startup_timeout_ms=5000"], check=False)
+        assert proc.returncode != 0, needle
+        assert needle in proc.stderr, (needle, proc.stderr[-2000:])
+        assert endpoint in proc.stderr or "observation.state" in proc.stderr
+        t.join(timeout=10)
+
+
+def test_bridge_server_answers_malformed_requests_and_keeps_serving(tmp_path):
+    endpoint = f"ipc://{tmp_path}/srv.sock"
+    proc = subprocess.Popen([sys.executable, str(SERVER), "--bind", endpoint, "--env", "toy_reach"])
+    sock = zmq.Context().socket(zmq.REQ)
+    sock.setsockopt(zmq.RCVTIMEO, 20000)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.connect(endpoint)
+
+    def call(raw):
+        sock.send(raw)
+        return msgpack.unpackb(sock.recv(), raw=False)
+    try:
+        bad_npy = {"__ndarray__": True, "data": b"\x93NUMPY garbage"}
+        for raw, code in [
+            (b"\xc1\x00", "bad_request"),
+            (msgpack.packb([1]), "bad_request"),
+            (msgpack.packb({"endpoint": "fly"}), "unknown_endpoint"),
+            (msgpack.packb({"endpoint": "step", "data": {"action": [0] * 7}}), "no_episode"),
+            (msgpack.packb({"endpoint": "reset", "data": {"task": "nope", "seed": 1}}), "unknown_task"),
+            (msgpack.packb({"endpoint": "reset", "data": {"task": "toy_reach", "seed": "x"}}), "bad_request"),
+        ]:
+            assert call(raw)["error"]["code"] == code, raw
+        reply = call(msgpack.packb({"endpoint": "reset", "data": {"task": "toy_reach", "seed": 3}}))
+        state = np.load(__import__("io").BytesIO(reply["observation"]["observation.state"]["data"]))
+        assert state.shape == (8,) and state.dtype == np.float32
+        for action, code in [(bad_npy, "bad_value"), ([0.0] * 7, "bad_value")]:
+            assert call(msgpack.packb({"endpoint": "step", "data": {"action": action}},
+                                      use_bin_type=True))["error"]["code"] == code
+        buf = __import__("io").BytesIO()
+        np.save(buf, np.zeros(6))
+        wrong = {"__ndarray__": True, "data": buf.getvalue()}
+        assert call(msgpack.packb({"endpoint": "step", "data": {"action": wrong}},
+                                  use_bin_type=True))["error"]["code"] == "bad_action"
+        assert call(msgpack.packb({"endpoint": "ping"}))["ok"] is True  # still serving
+        assert call(msgpack.packb({"endpoint": "close"}))["ok"] is True
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()

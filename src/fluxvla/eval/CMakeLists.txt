@@ -4,10 +4,13 @@
 fluxvla_add_library(eval
   SOURCES
     closed_loop.cc
+    closed_loop_evaluator.cc
     embodiment.cc
+    env_bridge.cc
     episode_results.cc
+    eval_env.cc
     offline_action_error.cc
     sharded_evaluation.cc
     sim_evaluator.cc
-  PUBLIC_LIBS fluxvla::train fluxvla::sim fluxvla::io)
+  PUBLIC_LIBS fluxvla::train fluxvla::sim fluxvla::serve fluxvla::io)
 fluxvla_use_torch(fluxvla_eval)

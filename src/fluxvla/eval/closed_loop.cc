@@ -82,10 +82,10 @@ Array ClosedLoopPolicy::predict_chunk(const Sample& observation, uint64_t noise_
 namespace {
 
 // The phases of one episode: setup (reset, settle, video), the chunk loop, finish (result).
-class SimEpisode {
+class Episode {
  public:
-  SimEpisode(sim::Env& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
-             const EpisodeSpec& spec, const RolloutOptions& options)
+  Episode(EvalEnv& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
+          const EpisodeSpec& spec, const RolloutOptions& options)
       : env_(env), policy_(policy), embodiment_(embodiment), spec_(spec), o_(options) {
     horizon_ = o_.horizon > 0 ? o_.horizon : env_.info().horizon;
     const int64_t h = policy_.action_horizon();
@@ -102,12 +102,12 @@ class SimEpisode {
     policy_.reset();
     if (!video_file.empty()) {
       camera_ = !o_.video_camera.empty() ? o_.video_camera
-                : !env_.info().cameras.empty()
-                    ? env_.info().cameras.front()
+                : !env_.info().video_cameras.empty()
+                    ? env_.info().video_cameras.front()
                     : throw ConfigError(
                           fmt::format("task '{}' has no camera to record videos from", spec_.task_name));
       fs::create_directories(video_file.parent_path());
-      env_.render(camera_, &frame_);
+      env_.frame(camera_, &frame_);
       io::VideoEncoderOptions vo;
       vo.codec = io::VideoCodec::kH264;
       vo.fps = static_cast<int>(std::lround(env_.info().control_hz));
@@ -121,12 +121,12 @@ class SimEpisode {
     std::vector<double> noop = o_.noop_action;
     if (noop.empty()) noop.assign(static_cast<size_t>(env_.info().action_dim), 0.0);
     for (int64_t s = 0; s < o_.settle_steps && !last_.done; ++s) step(noop);
-    settled_steps_ = env_.steps();
+    settled_steps_ = steps_;
   }
 
   void loop() {
     std::vector<double> action(static_cast<size_t>(env_.info().action_dim));
-    while (!last_.success && env_.steps() - settled_steps_ < horizon_ && failure_.empty()) {
+    while (!last_.done && steps_ - settled_steps_ < horizon_ && failure_.empty()) {
       Sample obs;
       env_.observe(&obs);
       adapt_observation(&obs);
@@ -140,7 +140,7 @@ class SimEpisode {
                         spec_.task_name, d, policy_dim));
       }
       std::vector<double> row(static_cast<size_t>(d));
-      for (int64_t k = 0; k < execute_ && !last_.success && env_.steps() - settled_steps_ < horizon_; ++k) {
+      for (int64_t k = 0; k < execute_ && !last_.done && steps_ - settled_steps_ < horizon_; ++k) {
         for (int64_t j = 0; j < d; ++j) row[static_cast<size_t>(j)] = chunk.at<float>({k, j});
         if (embodiment_.action) {
           embodiment_.action->apply(std::span<const double>(row), std::span<double>(action));
@@ -148,7 +148,7 @@ class SimEpisode {
           action = row;
         }
         for (double v : action) {
-          if (!std::isfinite(v)) failure_ = fmt::format("non-finite action at step {}", env_.steps());
+          if (!std::isfinite(v)) failure_ = fmt::format("non-finite action at step {}", steps_);
         }
         if (!failure_.empty()) break;
         step(action);
@@ -160,31 +160,24 @@ class SimEpisode {
     if (video_) video_->finish();
     EpisodeResult r;
     r.index = spec_.index, r.task = spec_.task_name, r.suite = spec_.suite, r.trial = spec_.trial;
-    r.seed = spec_.seed, r.steps = env_.steps(), r.success = last_.success, r.reward = last_.reward;
+    r.seed = spec_.seed, r.steps = steps_, r.success = last_.success, r.reward = last_.reward;
     r.duration_s = seconds, r.chunks = chunks_, r.instruction = env_.instruction(), r.video = video_path;
-    r.failure = last_.success ? "" : !failure_.empty() ? failure_ : "horizon";
-    r.state_digest = state_digest();
+    r.failure = last_.success       ? ""
+                : !failure_.empty() ? failure_
+                : last_.done        ? "ended by the env"
+                                    : "horizon";
+    r.state_digest = env_.state_digest();
     return r;
   }
 
  private:
   void step(const std::vector<double>& action) {
     last_ = env_.step(action);
+    ++steps_;
     if (video_) {
-      env_.render(camera_, &frame_);
+      env_.frame(camera_, &frame_);
       video_->add_frame(frame_);
     }
-  }
-
-  std::string state_digest() const {
-    uint64_t h = 0xcbf29ce484222325ull;
-    auto mix = [&h](const double* v, int n) {
-      const auto* b = reinterpret_cast<const unsigned char*>(v);
-      for (size_t i = 0; i < sizeof(double) * static_cast<size_t>(n); ++i) h = (h ^ b[i]) * 0x100000001b3ull;
-    };
-    mix(env_.data()->qpos, env_.model()->nq);
-    mix(env_.data()->qvel, env_.model()->nv);
-    return fmt::format("{:016x}", h);
   }
 
   void adapt_observation(Sample* obs) const {
@@ -200,13 +193,13 @@ class SimEpisode {
     }
   }
 
-  sim::Env& env_;
+  EvalEnv& env_;
   ClosedLoopPolicy& policy_;
   const EmbodimentMapping& embodiment_;
   const EpisodeSpec& spec_;
   const RolloutOptions& o_;
-  int64_t horizon_ = 0, execute_ = 0, object_dim_ = 0, chunks_ = 0, settled_steps_ = 0;
-  sim::StepResult last_;
+  int64_t horizon_ = 0, execute_ = 0, object_dim_ = 0, chunks_ = 0, steps_ = 0, settled_steps_ = 0;
+  EvalStep last_;
   std::string failure_;
   std::string camera_;
   Array frame_;
@@ -215,11 +208,11 @@ class SimEpisode {
 
 }  // namespace
 
-EpisodeResult run_sim_episode(sim::Env& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
-                              const EpisodeSpec& spec, const RolloutOptions& options, const fs::path& out_dir,
-                              const std::string& video_path) {
+EpisodeResult run_episode(EvalEnv& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
+                          const EpisodeSpec& spec, const RolloutOptions& options, const fs::path& out_dir,
+                          const std::string& video_path) {
   const auto start = std::chrono::steady_clock::now();
-  SimEpisode episode(env, policy, embodiment, spec, options);
+  Episode episode(env, policy, embodiment, spec, options);
   episode.setup(video_path.empty() ? fs::path() : out_dir / video_path);
   episode.loop();
   return episode.finish(video_path,

@@ -5,8 +5,9 @@
 // model, and the inverse transforms. predict_chunk(observation) returns the next H actions in
 // robot space (denormalized, delta actions undone, padding cut): float32 [H, D].
 //
-// run_sim_episode(): reset(seed) -> settle_steps no-op actions -> repeat {predict H, execute the
-// first K} until success (checked after every step), the horizon, or a non-finite action. The
+// run_episode(): reset(seed) -> settle_steps no-op actions -> repeat {predict H, execute the
+// first K} until success (checked after every step), the env ending the episode, the horizon,
+// or a non-finite action, on any EvalEnv (the simulator or the environment bridge). The
 // adapter's history is cleared at the episode start, and each chunk's sampling noise is seeded
 // from the episode seed and the chunk number, so an episode is a function of (policy, task,
 // seed, options) alone: bit-identical on one build whatever process or worker runs it.
@@ -26,8 +27,8 @@
 #include "fluxvla/data/pipeline/online_adapter.h"
 #include "fluxvla/eval/embodiment.h"
 #include "fluxvla/eval/episode_results.h"
+#include "fluxvla/eval/eval_env.h"
 #include "fluxvla/models/vla.h"
-#include "fluxvla/sim/env.h"
 #include "fluxvla/train/artifact.h"
 
 namespace fluxvla::eval {
@@ -72,10 +73,11 @@ struct RolloutOptions {
   std::string video_camera;  // camera of recorded rollouts ("": the task's first), at the env's image size
 };
 
-// One episode. `video_path` (relative to `out_dir`) non-empty: the rollout is rendered from
-// options.video_camera each step and written there as H.264 mp4.
-EpisodeResult run_sim_episode(sim::Env& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
-                              const EpisodeSpec& spec, const RolloutOptions& options,
-                              const std::filesystem::path& out_dir, const std::string& video_path);
+// One episode. `video_path` (relative to `out_dir`) non-empty: a frame of options.video_camera
+// (default: the env's first video camera) after reset and after every step, written there as
+// H.264 mp4.
+EpisodeResult run_episode(EvalEnv& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
+                          const EpisodeSpec& spec, const RolloutOptions& options,
+                          const std::filesystem::path& out_dir, const std::string& video_path);
 
 }  // namespace fluxvla::eval
