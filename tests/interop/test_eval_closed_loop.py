@@ -308,3 +308,15 @@ def test_bridge_server_answers_malformed_requests_and_keeps_serving(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_an_env_failure_ends_its_episode_not_the_evaluation(fluxvla_bin, artifact, tmp_path):
+    server = f'[{sys.executable}, {SERVER}, --bind, "{{endpoint}}", --env, toy_reach, --fail-at-step, "3"]'
+    out = tmp_path / "envfail"
+    bridge_eval(fluxvla_bin, artifact, out, f"eval.server={server}", extra=["--workers", "2"])
+    rows = outcomes(out)
+    assert len(rows) == TRIALS
+    for r in rows:
+        assert not r["success"] and r["steps"] == 3
+        assert r["failure"].startswith("env error at step 3") and "injected env failure" in r["failure"]
+    assert json.loads((out / "summary.json").read_text())["status"] == "complete"

@@ -15,7 +15,8 @@ Environments (--env):
                             with their own reward; success = reward == the task's max_reward;
                             agent_pos -> observation.state, pixels.top -> observation.images.top,
                             the cube / peg+socket poses read from the env's physics as
-                            observation.privileged.object_poses (privileged, for state policies)
+                            observation.privileged.object_poses (privileged, for state policies);
+                            --no-pixels skips its camera renders (for state-based policies)
 Malformed requests get {"error": {"code", "message"}} and the server keeps serving.
 Requires numpy, pyzmq and msgpack (and gym-aloha for its envs).
 """
@@ -73,7 +74,7 @@ class ToyReach:
                 "observation.privileged.object_poses": {"shape": [7], "dtype": "float32"},
                 "observation.images.top": {"shape": [96, 96, 3], "dtype": "uint8"}}
 
-    def reset(self, task, seed):
+    def reset(self, task, seed, object_poses=None):
         rng = np.random.default_rng(seed)
         self.eef = np.array([0.0, 0.0, 0.2]) + rng.uniform(-0.02, 0.02, 3)
         self.cube = np.array([rng.uniform(-0.08, 0.08), rng.uniform(-0.12, 0.12), 0.02])
@@ -104,23 +105,53 @@ class GymAloha:
     control_hz = 50.0
     action_dim = 14
 
-    def __init__(self, gym_id):
+    def __init__(self, gym_id, pixels=True):
+        import os
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless (dm_control reads it at import)
         import gymnasium as gym
         import gym_aloha  # noqa: F401 - registers the envs
         self.gym_id = gym_id
+        self.pixels = pixels
         self.env = gym.make(f"gym_aloha/{gym_id}", obs_type="pixels_agent_pos")
+        if not pixels:
+            # The task's own observation without its three 640x480 renders (~0.25 s a step on a
+            # CPU renderer): physics, reward and success stay gym-aloha's.
+            task = self.env.unwrapped._env.task
+            original = task.get_observation
+
+            def without_images(physics):
+                render = physics.render
+                physics.render = lambda *a, **k: np.zeros((1, 1, 3), np.uint8)
+                try:
+                    return original(physics)
+                finally:
+                    physics.render = render
+            task.get_observation = without_images
         self.tasks = [gym_id]
         self.horizon = int(self.env.spec.max_episode_steps or 400)
-        self.max_reward = self.env.unwrapped.task.max_reward
+        self.max_reward = self.env.unwrapped._env.task.max_reward
         self.bodies = ["box"] if "Transfer" in gym_id else ["peg", "socket"]
 
     def spec_observation(self):
-        return {"agent_pos": {"shape": [14], "dtype": "float64"},
-                "pixels.top": {"shape": [480, 640, 3], "dtype": "uint8"},
+        spec = {"agent_pos": {"shape": [14], "dtype": "float32"},
                 "observation.privileged.object_poses": {"shape": [7 * len(self.bodies)], "dtype": "float32"}}
+        if self.pixels:
+            spec["pixels.top"] = {"shape": [480, 640, 3], "dtype": "uint8"}
+        return spec
 
-    def reset(self, task, seed):
-        obs, _ = self.env.reset(seed=int(seed) % (2 ** 32))
+    def reset(self, task, seed, object_poses=None):
+        import gym_aloha.env as aloha_env
+        sample = aloha_env.sample_box_pose if "Transfer" in self.gym_id else aloha_env.sample_insertion_pose
+        if object_poses is not None:
+            # gym-aloha's own hook: it reads the initial object pose(s) from what its sampler returns.
+            poses = np.asarray(object_poses, np.float64).reshape(len(self.bodies), 7)
+            fixed = poses[0] if len(self.bodies) == 1 else (poses[0], poses[1])
+            name = "sample_box_pose" if "Transfer" in self.gym_id else "sample_insertion_pose"
+            setattr(aloha_env, name, lambda seed=None: fixed)
+        try:
+            obs, _ = self.env.reset(seed=int(seed) % (2 ** 32))
+        finally:
+            setattr(aloha_env, "sample_box_pose" if "Transfer" in self.gym_id else "sample_insertion_pose", sample)
         return self.observation(obs), "transfer the cube" if "Transfer" in self.gym_id else "insert the peg"
 
     def step(self, action):
@@ -132,23 +163,27 @@ class GymAloha:
         poses = []
         for b in self.bodies:
             poses += list(physics.named.data.xpos[b]) + list(physics.named.data.xquat[b])
-        return {"agent_pos": np.asarray(obs["agent_pos"], np.float32),
-                "pixels.top": np.asarray(obs["pixels"]["top"], np.uint8),
-                "observation.privileged.object_poses": np.asarray(poses, np.float32)}
+        out = {"agent_pos": np.asarray(obs["agent_pos"], np.float32),
+               "observation.privileged.object_poses": np.asarray(poses, np.float32)}
+        if self.pixels:
+            out["pixels.top"] = np.asarray(obs["pixels"]["top"], np.uint8)
+        return out
 
 
-def make_env(name):
+def make_env(name, pixels):
     if name == "toy_reach":
         return ToyReach()
     if name.startswith("gym_aloha:"):
-        return GymAloha(name.split(":", 1)[1])
+        return GymAloha(name.split(":", 1)[1], pixels)
     raise SystemExit(f"envbridge_server: unknown --env '{name}' (toy_reach, gym_aloha:<id>)")
 
 
 class Server:
-    def __init__(self, env):
+    def __init__(self, env, fail_at_step=None):
         self.env = env
         self.started = False
+        self.fail_at_step = fail_at_step
+        self.steps = 0
 
     def handle(self, raw):
         try:
@@ -172,8 +207,12 @@ class Server:
                 raise BadRequest("unknown_task", f"task {task!r} is not one of {self.env.tasks}")
             if not isinstance(seed, int):
                 raise BadRequest("bad_request", "reset: 'seed' must be an integer")
-            obs, instruction = self.env.reset(task, seed)
+            poses = data.get("object_poses")
+            if poses is not None:
+                poses = array_from_wire(poses, "reset: 'object_poses'").astype(np.float64).ravel()
+            obs, instruction = self.env.reset(task, seed, poses)
             self.started = True
+            self.steps = 0
             return {"observation": to_wire(obs), "instruction": instruction}
         if endpoint == "step":
             if not self.started:
@@ -182,7 +221,10 @@ class Server:
             if action.shape != (self.env.action_dim,) or not np.all(np.isfinite(action)):
                 raise BadRequest("bad_action", f"action must be {self.env.action_dim} finite values, got shape "
                                                f"{list(action.shape)}")
+            if self.steps == self.fail_at_step:
+                raise RuntimeError(f"injected env failure at step {self.steps} (--fail-at-step)")
             obs, reward, success, done = self.env.step(action)
+            self.steps += 1
             return {"observation": to_wire(obs), "reward": reward, "success": bool(success), "done": bool(done)}
         if endpoint == "close":
             return {"ok": True}
@@ -193,8 +235,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--bind", required=True, help="ZeroMQ endpoint to bind (ipc://PATH or tcp://127.0.0.1:PORT)")
     ap.add_argument("--env", required=True, help="toy_reach | gym_aloha:<gym id>")
+    ap.add_argument("--no-pixels", action="store_true",
+                    help="gym_aloha: skip the camera renders (state-based policies; dynamics, reward, success unchanged)")
+    ap.add_argument("--fail-at-step", type=int, default=None,
+                    help="tests: answer the N-th step of every episode with an env_error")
     args = ap.parse_args()
-    server = Server(make_env(args.env))
+    server = Server(make_env(args.env, not args.no_pixels), args.fail_at_step)
     sock = zmq.Context().socket(zmq.REP)
     sock.setsockopt(zmq.LINGER, 0)
     sock.bind(args.bind)

@@ -152,6 +152,7 @@ class Episode {
         }
         if (!failure_.empty()) break;
         step(action);
+        if (!failure_.empty()) break;
       }
     }
   }
@@ -172,7 +173,13 @@ class Episode {
 
  private:
   void step(const std::vector<double>& action) {
-    last_ = env_.step(action);
+    try {
+      last_ = env_.step(action);
+    } catch (const EnvStepError& e) {
+      failure_ = fmt::format("env error at step {}: {}", steps_, e.what());
+      last_ = EvalStep{.reward = last_.reward, .success = false, .done = true};
+      return;
+    }
     ++steps_;
     if (video_) {
       env_.frame(camera_, &frame_);

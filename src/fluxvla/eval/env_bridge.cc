@@ -34,7 +34,10 @@ json bridge_call(serve::RequestClient& client, const std::string& what, const js
   if (const auto e = reply.find("error"); e != reply.end()) {
     const std::string code = e->is_object() ? e->value("code", "error") : "error";
     const std::string message = e->is_object() ? e->value("message", e->dump()) : e->dump();
-    throw Error(fmt::format("env bridge {} '{}': {}: {}", client.endpoint(), what, code, message));
+    const std::string text =
+        fmt::format("env bridge {} '{}': {}: {}", client.endpoint(), what, code, message);
+    if (code == "env_error" && what == "step") throw EnvStepError(text);
+    throw Error(text);
   }
   return reply;
 }

@@ -8,6 +8,9 @@
 // control period and reports the env's own reward and success; frame() gives a video frame of
 // the current state from `camera` (a rendered camera or an observation image). state_digest()
 // fingerprints the current state (for determinism audits).
+// step() throws EnvStepError when the environment itself fails during the episode (a physics
+// blow-up in a benchmark env): that episode ends as a failure with the message and evaluation
+// goes on (the next reset starts clean). Any other exception is fatal to the worker.
 // Not thread-safe: one EvalEnv per control loop.
 #pragma once
 
@@ -17,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "fluxvla/core/error.h"
 #include "fluxvla/core/sample.h"
 
 namespace fluxvla::sim {
@@ -24,6 +28,11 @@ class Env;
 }
 
 namespace fluxvla::eval {
+
+class EnvStepError : public Error {
+ public:
+  using Error::Error;
+};
 
 struct EvalEnvInfo {
   std::string name;
