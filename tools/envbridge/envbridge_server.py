@@ -17,6 +17,8 @@ Environments (--env):
                             the cube / peg+socket poses read from the env's physics as
                             observation.privileged.object_poses (privileged, for state policies);
                             --no-pixels skips its camera renders (for state-based policies)
+  libero:<suite>            LIBERO (hf-libero and its downloaded assets; libero_adapter.py has the
+                            conventions: horizons, no-op steps, 180-degree images, 8-D state)
 Malformed requests get {"error": {"code", "message"}} and the server keeps serving.
 Requires numpy, pyzmq and msgpack (and gym-aloha for its envs).
 """
@@ -175,7 +177,10 @@ def make_env(name, pixels):
         return ToyReach()
     if name.startswith("gym_aloha:"):
         return GymAloha(name.split(":", 1)[1], pixels)
-    raise SystemExit(f"envbridge_server: unknown --env '{name}' (toy_reach, gym_aloha:<id>)")
+    if name.startswith("libero:"):
+        from libero_adapter import Libero
+        return Libero(name.split(":", 1)[1])
+    raise SystemExit(f"envbridge_server: unknown --env '{name}' (toy_reach, gym_aloha:<id>, libero:<suite>)")
 
 
 class Server:
