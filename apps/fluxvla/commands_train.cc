@@ -240,7 +240,9 @@ void add_eval_command(CLI::App* app) {
       if (const ConfigValue* e = root.find("eval")) eval_cfg = *e;
     }
     if (eval_cfg.is_null())
-      throw ConfigError("eval: no `eval` section ({type: OfflineActionError | SimEvaluator, ...}) to run");
+      throw ConfigError(
+          "eval: no `eval` section ({type: OfflineActionError | SimEvaluator | EnvBridgeEvaluator, ...}) to "
+          "run");
     std::unique_ptr<eval::Evaluator> evaluator = registry.build<eval::Evaluator>(eval_cfg, "eval");
     std::string checkpoint = "artifact";
     if (const train::ArtifactManifest m = train::read_manifest(a->artifact);
