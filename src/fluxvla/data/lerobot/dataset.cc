@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -44,6 +45,11 @@ std::unique_ptr<LeRobotDataset> LeRobotDataset::open(const std::filesystem::path
   }
   d->index_ = EpisodeIndex::load(root, d->info_);
   d->stats_ = load_stats(root, d->info_);
+  if (d->options_.max_cached_episodes == 0) {
+    const bool images = std::any_of(d->info_.features.begin(), d->info_.features.end(),
+                                    [](const FeatureSpec& f) { return f.is_image(); });
+    d->options_.max_cached_episodes = images ? 64 : std::max<size_t>(64, d->index_.episodes().size());
+  }
   io::VideoDecoderOptions decoder;
   decoder.tolerance_s = options.tolerance_s;
   d->videos_ = std::make_unique<io::VideoDecoderCache>(std::max<size_t>(1, options.max_open_videos), decoder);

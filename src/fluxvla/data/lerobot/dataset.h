@@ -8,7 +8,9 @@
 // same keys stacked along a new first axis ([N, ...]), decoding each camera with one seek.
 //
 // Memory: an LRU of `max_cached_episodes` decoded episodes (only the requested columns, only the
-// row groups holding the episode) and of `max_open_videos` open decoders; nothing dataset-sized.
+// row groups holding the episode) and of `max_open_videos` open decoders. By default every
+// episode's numeric columns stay cached when the dataset has no image features (the size of
+// the numeric data, never of its videos); with image features, 64 episodes.
 // Checks on first use of an episode: the rows' `episode_index` / `frame_index` / `index` match
 // the episode index, and consecutive timestamps differ by 1/fps within tolerance_s — errors name
 // the episode and frame.
@@ -34,8 +36,12 @@
 namespace fluxvla::data::lerobot {
 
 struct LeRobotDatasetOptions {
-  double tolerance_s = 1e-4;                    // LeRobot's default: timestamps and video frame lookup
-  size_t max_cached_episodes = 64;              // decoded episode tables kept (requested columns only)
+  double tolerance_s = 1e-4;  // LeRobot's default: timestamps and video frame lookup
+  // Decoded episode tables kept (requested columns only). 0: every episode when the dataset has
+  // no image (PNG-in-Parquet) features, whose tables are only numbers (a v3.0 file packs many
+  // episodes into one row group, so each cache miss decodes that whole group again: with 100
+  // shuffled episodes and 64 kept, training waited 93% on data), else 64.
+  size_t max_cached_episodes = 0;
   size_t max_open_videos = 64;                  // open decoders kept (each holds a few decoded frames)
   bool check_timestamps = true;                 // 1/fps spacing inside each episode
   std::optional<std::string> expected_version;  // fail unless codebase_version equals it

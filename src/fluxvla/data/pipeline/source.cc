@@ -84,7 +84,7 @@ void LeRobotSourceOptions::validate() const {
   if (action_horizon < 0)
     throw ConfigError(fmt::format("action_horizon: must be >= 0, got {}", action_horizon));
   if (tolerance_s <= 0) throw ConfigError(fmt::format("tolerance_s: must be > 0, got {}", tolerance_s));
-  if (max_cached_episodes < 1) throw ConfigError("max_cached_episodes: must be >= 1");
+  if (max_cached_episodes < 0) throw ConfigError("max_cached_episodes: must be >= 0 (0: automatic)");
   if (action_horizon > 0 && delta_timestamps.count(action_key) != 0) {
     throw ConfigError(
         fmt::format("delta_timestamps.{}: the action window is set by action_horizon; give one or "

@@ -108,7 +108,7 @@ struct LeRobotSourceOptions {
   std::string stats_group = "default";
   double tolerance_s = 1e-4;
   std::optional<std::string> expected_version;  // content version the dataset root must have
-  int64_t max_cached_episodes = 64;
+  int64_t max_cached_episodes = 0;
 
   template <class V>
   void visit(V& v) {
@@ -128,7 +128,9 @@ struct LeRobotSourceOptions {
     v.field("tolerance_s", &tolerance_s, "Timestamp tolerance (delta_timestamps and video frame lookup).");
     v.field("expected_version", &expected_version,
             "Fail at load time unless meta/info.json's codebase_version equals this.");
-    v.field("max_cached_episodes", &max_cached_episodes, "Decoded episode tables kept per worker.");
+    v.field("max_cached_episodes", &max_cached_episodes,
+            "Decoded episode tables kept per worker (0: every episode unless the dataset stores images in "
+            "Parquet, then 64).");
   }
   void validate() const;
 };
