@@ -203,8 +203,10 @@ void add_eval_command(CLI::App* app) {
       "closed loop also tasks.json, episodes.jsonl, report.html, videos/, workers/ (per-worker logs).\n"
       "Exit status 1 when a worker crashed (its unfinished episodes are listed; --resume completes the "
       "run).");
-  eval->add_option("artifact", a->artifact, "Artifact folder (runs/<name>/artifact)")
-      ->required()
+  eval->add_option(
+          "artifact", a->artifact,
+          "Artifact folder (runs/<name>/artifact); may be omitted when the eval section sets `expert` "
+          "(a scripted expert acts instead; then --config and --out are required)")
       ->check(CLI::ExistingDirectory);
   eval->add_option("--config", a->config, "Config whose `eval` section to run")->check(CLI::ExistingFile);
   eval->add_option("--set", a->overrides, "Override a value of --config: path=value (repeatable).")
@@ -233,11 +235,16 @@ void add_eval_command(CLI::App* app) {
       const ConfigValue root = load_config(a->config, o);
       if (const ConfigValue* e = root.find("eval")) eval_cfg = *e;
       config_dir = fs::path(a->config).parent_path();
-    } else {
+    } else if (!a->artifact.empty()) {
       ConfigLoadOptions o;
       o.overrides = a->overrides;
       const ConfigValue root = load_config((fs::path(a->artifact) / "config.resolved.yaml").string(), o);
       if (const ConfigValue* e = root.find("eval")) eval_cfg = *e;
+    }
+    if (a->artifact.empty()) {
+      const ConfigValue* expert = eval_cfg.is_map() ? eval_cfg.find("expert") : nullptr;
+      if (!expert || !expert->is_string() || expert->as_string().empty() || a->out.empty())
+        throw ConfigError("eval: name an ARTIFACT, or set eval.expert with --config and --out");
     }
     if (eval_cfg.is_null())
       throw ConfigError(
@@ -245,9 +252,11 @@ void add_eval_command(CLI::App* app) {
           "run");
     std::unique_ptr<eval::Evaluator> evaluator = registry.build<eval::Evaluator>(eval_cfg, "eval");
     std::string checkpoint = "artifact";
-    if (const train::ArtifactManifest m = train::read_manifest(a->artifact);
-        !m.info.value("checkpoint", std::string()).empty())
-      checkpoint = m.info.value("checkpoint", std::string());
+    if (!a->artifact.empty()) {
+      const train::ArtifactManifest m = train::read_manifest(a->artifact);
+      if (!m.info.value("checkpoint", std::string()).empty())
+        checkpoint = m.info.value("checkpoint", std::string());
+    }
     const fs::path out =
         !a->out.empty() ? fs::path(a->out) : fs::path(a->artifact).parent_path() / "eval" / checkpoint;
     eval::EvalContext ctx = eval::make_eval_context(registry, a->artifact, out);

@@ -131,3 +131,17 @@ def test_a_trained_artifact_acts_in_gym_aloha_through_the_bridge(fluxvla_bin, de
     for r in outs[0]:
         assert r["steps"] == 30 or r["success"]
         assert 0 <= r["reward"] <= 4
+
+
+def test_our_expert_closed_loop_in_gym_aloha(fluxvla_bin, tmp_path):
+    # No artifact: eval.expert runs our scripted expert on a mirror of gym-aloha's physics.
+    server = f'[{PYTHON}, {SERVER}, --bind, "{{endpoint}}", --env, "gym_aloha:AlohaTransferCube-v0", --no-pixels]'
+    out = tmp_path / "expert"
+    run([fluxvla_bin, "eval", "--config", SOURCE_DIR / "configs" / "eval" / "gym_aloha_transfer_cube.yaml", "--out",
+         out, "--no-progress", "--set", f"eval.server={server}", "--set", "eval.expert=aloha_transfer_cube",
+         "--set", "eval.trials=4", "--workers", "2"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["policy"].startswith("scripted expert of aloha_transfer_cube")
+    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert [r["success"] for r in rows] == [True] * 4, rows  # gym-aloha's own success (reward 4)
+    assert all(r["reward"] == 4 and r["chunks"] == r["steps"] for r in rows)

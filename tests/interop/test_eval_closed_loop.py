@@ -320,3 +320,14 @@ def test_an_env_failure_ends_its_episode_not_the_evaluation(fluxvla_bin, artifac
         assert not r["success"] and r["steps"] == 3
         assert r["failure"].startswith("env error at step 3") and "injected env failure" in r["failure"]
     assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+
+
+def test_a_mirrored_expert_needs_the_envs_physics_state(fluxvla_bin, tmp_path):
+    cmd = [fluxvla_bin, "eval", "--config", CONFIG, "--out", tmp_path / "x", "--no-progress", "--set",
+           "eval.trials=1", "--set", "eval.expert=lift_cube", "--set", "eval.workers=1"]
+    for s in bridge_sets():
+        cmd += ["--set", s]
+    proc = run(cmd, check=False)
+    assert proc.returncode != 0 and "reports no 'observation.privileged.qpos'" in proc.stderr, proc.stderr[-1500:]
+    proc = run([fluxvla_bin, "eval", "--config", CONFIG, "--no-progress"], check=False)
+    assert proc.returncode != 0 and "name an ARTIFACT, or set eval.expert" in proc.stderr

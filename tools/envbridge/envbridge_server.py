@@ -135,8 +135,11 @@ class GymAloha:
         self.bodies = ["box"] if "Transfer" in gym_id else ["peg", "socket"]
 
     def spec_observation(self):
+        physics = self.env.unwrapped._env.physics
         spec = {"agent_pos": {"shape": [14], "dtype": "float32"},
-                "observation.privileged.object_poses": {"shape": [7 * len(self.bodies)], "dtype": "float32"}}
+                "observation.privileged.object_poses": {"shape": [7 * len(self.bodies)], "dtype": "float32"},
+                "observation.privileged.qpos": {"shape": [int(physics.model.nq)], "dtype": "float64"},
+                "observation.privileged.qvel": {"shape": [int(physics.model.nv)], "dtype": "float64"}}
         if self.pixels:
             spec["pixels.top"] = {"shape": [480, 640, 3], "dtype": "uint8"}
         return spec
@@ -166,7 +169,10 @@ class GymAloha:
         for b in self.bodies:
             poses += list(physics.named.data.xpos[b]) + list(physics.named.data.xquat[b])
         out = {"agent_pos": np.asarray(obs["agent_pos"], np.float32),
-               "observation.privileged.object_poses": np.asarray(poses, np.float32)}
+               "observation.privileged.object_poses": np.asarray(poses, np.float32),
+               # The whole physics state (privileged): lets the engine mirror it (eval.expert).
+               "observation.privileged.qpos": np.array(physics.data.qpos, np.float64),
+               "observation.privileged.qvel": np.array(physics.data.qvel, np.float64)}
         if self.pixels:
             out["pixels.top"] = np.asarray(obs["pixels"]["top"], np.uint8)
         return out

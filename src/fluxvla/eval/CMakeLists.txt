@@ -9,6 +9,7 @@ fluxvla_add_library(eval
     env_bridge.cc
     episode_results.cc
     eval_env.cc
+    mirrored_expert.cc
     offline_action_error.cc
     sharded_evaluation.cc
     sim_evaluator.cc

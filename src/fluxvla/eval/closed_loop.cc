@@ -84,8 +84,8 @@ namespace {
 // The phases of one episode: setup (reset, settle, video), the chunk loop, finish (result).
 class Episode {
  public:
-  Episode(EvalEnv& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
-          const EpisodeSpec& spec, const RolloutOptions& options)
+  Episode(EvalEnv& env, ActionSource& policy, const EmbodimentMapping& embodiment, const EpisodeSpec& spec,
+          const RolloutOptions& options)
       : env_(env), policy_(policy), embodiment_(embodiment), spec_(spec), o_(options) {
     horizon_ = o_.horizon > 0 ? o_.horizon : env_.info().horizon;
     const int64_t h = policy_.action_horizon();
@@ -131,6 +131,10 @@ class Episode {
       env_.observe(&obs);
       adapt_observation(&obs);
       const Array chunk = policy_.predict_chunk(obs, chunk_seed(spec_.seed, chunks_++));
+      if (chunk.numel() == 0) {
+        failure_ = fmt::format("the policy gave up at step {}", steps_);
+        break;
+      }
       const int64_t d = chunk.dim(1);
       const int64_t env_dim = env_.info().action_dim;
       const int64_t policy_dim = embodiment_.action ? embodiment_.action->from_dim() : env_dim;
@@ -201,7 +205,7 @@ class Episode {
   }
 
   EvalEnv& env_;
-  ClosedLoopPolicy& policy_;
+  ActionSource& policy_;
   const EmbodimentMapping& embodiment_;
   const EpisodeSpec& spec_;
   const RolloutOptions& o_;
@@ -215,7 +219,7 @@ class Episode {
 
 }  // namespace
 
-EpisodeResult run_episode(EvalEnv& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
+EpisodeResult run_episode(EvalEnv& env, ActionSource& policy, const EmbodimentMapping& embodiment,
                           const EpisodeSpec& spec, const RolloutOptions& options, const fs::path& out_dir,
                           const std::string& video_path) {
   const auto start = std::chrono::steady_clock::now();

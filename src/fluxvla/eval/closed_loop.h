@@ -39,23 +39,38 @@ struct EmbodimentMapping {
   std::optional<EmbodimentMap> action;  // policy action -> env
 };
 
-class ClosedLoopPolicy {
+// What acts in an episode: an artifact's policy (ClosedLoopPolicy) or a built-in task's scripted
+// expert acting on a mirror of the env's physics (MirroredExpert, mirrored_expert.h).
+class ActionSource {
+ public:
+  virtual ~ActionSource() = default;
+  virtual void reset() = 0;  // a new episode
+  // The next actions in robot space, float32 [H, D]; an empty array: the source gave up (the
+  // episode fails).
+  virtual Array predict_chunk(const Sample& observation, uint64_t noise_seed) = 0;
+  virtual int64_t action_horizon() const = 0;
+  // Cameras it reads (observation names).
+  virtual const std::vector<std::string>& cameras() const = 0;
+  // Dimension of a raw feature in its normalization statistics (0 when absent or none).
+  virtual int64_t stats_dim(const std::string& key) const = 0;
+};
+
+class ClosedLoopPolicy final : public ActionSource {
  public:
   // `fps`: the control rate the observations arrive at (the environment's); `predict`: sampling
   // options (denoising steps; RTC modes are the runtime's, not used here).
   ClosedLoopPolicy(const Registry& registry, train::Policy policy, double fps,
                    models::PredictOptions predict = {});
 
-  void reset();  // a new episode: history cleared
+  void reset() override;  // a new episode: history cleared
   // `observation`: one time step (cameras, state, task, ...); `noise_seed`: this chunk's seed.
-  Array predict_chunk(const Sample& observation, uint64_t noise_seed);
+  Array predict_chunk(const Sample& observation, uint64_t noise_seed) override;
 
   const train::Policy& policy() const { return policy_; }
   // Cameras the policy reads (observation names: "agentview", "wrist").
-  const std::vector<std::string>& cameras() const { return cameras_; }
-  // Dimension of a raw feature in the artifact's statistics (0 when absent).
-  int64_t stats_dim(const std::string& key) const;
-  int64_t action_horizon() const { return policy_.env.action_horizon; }
+  const std::vector<std::string>& cameras() const override { return cameras_; }
+  int64_t stats_dim(const std::string& key) const override;
+  int64_t action_horizon() const override { return policy_.env.action_horizon; }
 
  private:
   train::Policy policy_;
@@ -76,7 +91,7 @@ struct RolloutOptions {
 // One episode. `video_path` (relative to `out_dir`) non-empty: a frame of options.video_camera
 // (default: the env's first video camera) after reset and after every step, written there as
 // H.264 mp4.
-EpisodeResult run_episode(EvalEnv& env, ClosedLoopPolicy& policy, const EmbodimentMapping& embodiment,
+EpisodeResult run_episode(EvalEnv& env, ActionSource& policy, const EmbodimentMapping& embodiment,
                           const EpisodeSpec& spec, const RolloutOptions& options,
                           const std::filesystem::path& out_dir, const std::string& video_path);
 

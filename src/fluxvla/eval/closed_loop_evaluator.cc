@@ -9,6 +9,7 @@
 
 #include "fluxvla/core/logging.h"
 #include "fluxvla/core/text.h"
+#include "fluxvla/eval/mirrored_expert.h"
 #include "fluxvla/io/atomic_file_writer.h"
 #include "fluxvla/sim/datagen.h"
 
@@ -165,6 +166,7 @@ ojson ClosedLoopEvaluator::plan_json(const EvalContext& ctx, const std::vector<E
           {"denoising_steps", common_.denoising_steps},
           {"embodiment", common_.embodiment.describe()},
           {"video_camera", common_.video_camera},
+          {"expert", common_.expert},
           {"environment", describe()},
           {"episodes", episodes}};
 }
@@ -218,23 +220,36 @@ EpisodeFn ClosedLoopEvaluator::make_worker(const Registry& registry, const EvalC
           ? common_.threads
           : std::max<int64_t>(1, static_cast<int64_t>(std::thread::hardware_concurrency()) / workers);
   models::set_compute_threads(static_cast<int>(threads));
-  models::PredictOptions predict;
-  predict.denoising_steps = common_.denoising_steps;
-  auto policy =
-      std::make_shared<ClosedLoopPolicy>(registry, ctx.load_policy(), tasks_[0].control_hz, predict);
-  auto embodiment = std::make_shared<EmbodimentMapping>(build_embodiment());
+  std::shared_ptr<ActionSource> policy;
   std::pair<int, int> size{224, 224};
-  if (common_.image_size) {
-    size = {static_cast<int>((*common_.image_size)[0]), static_cast<int>((*common_.image_size)[1])};
-  } else if (auto s = training_image_size(policy->policy())) {
-    size = *s;
-  } else if (policy->policy().env.image_width > 0) {
-    size = {static_cast<int>(policy->policy().env.image_width),
-            static_cast<int>(policy->policy().env.image_height)};
-  }
-  auto envs = std::make_shared<std::map<int64_t, std::unique_ptr<EvalEnv>>>();
   RolloutOptions ro;
-  ro.execute_steps = common_.execute_steps, ro.settle_steps = common_.settle_steps;
+  ro.execute_steps = common_.execute_steps;
+  if (!common_.expert.empty()) {
+    const fs::path file = common_.expert.find('/') != std::string::npos || common_.expert.ends_with(".yaml")
+                              ? fs::path(common_.expert)
+                              : fs::path("configs/sim/tasks") / (common_.expert + ".yaml");
+    if (!fs::exists(file)) throw ConfigError(fmt::format("eval.expert: no task config {}", file.string()));
+    std::shared_ptr<const sim::Task> task = sim::load_task(registry, file);
+    sim::EnvOptions mirror;
+    mirror.cameras = std::vector<std::string>{};
+    policy = std::make_shared<MirroredExpert>(task, task->make_env(mirror));
+    ro.execute_steps = 1;  // the expert plans every step
+  } else {
+    models::PredictOptions predict;
+    predict.denoising_steps = common_.denoising_steps;
+    auto p = std::make_shared<ClosedLoopPolicy>(registry, ctx.load_policy(), tasks_[0].control_hz, predict);
+    if (common_.image_size) {
+      size = {static_cast<int>((*common_.image_size)[0]), static_cast<int>((*common_.image_size)[1])};
+    } else if (auto s = training_image_size(p->policy())) {
+      size = *s;
+    } else if (p->policy().env.image_width > 0) {
+      size = {static_cast<int>(p->policy().env.image_width), static_cast<int>(p->policy().env.image_height)};
+    }
+    policy = p;
+  }
+  auto embodiment = std::make_shared<EmbodimentMapping>(build_embodiment());
+  auto envs = std::make_shared<std::map<int64_t, std::unique_ptr<EvalEnv>>>();
+  ro.settle_steps = common_.settle_steps;
   ro.noop_action = common_.noop_action, ro.horizon = common_.horizon, ro.video_camera = common_.video_camera;
   return [this, policy, embodiment, envs, size, ro, worker, ctx](const EpisodeSpec& spec) {
     auto& env = (*envs)[spec.task];
@@ -266,7 +281,9 @@ ojson ClosedLoopEvaluator::header(const EvalContext& ctx) const {
         ojson::parse(io::read_whole_file(ctx.artifact / "manifest.json"))["info"].value("checkpoint", "");
   } catch (const std::exception&) {
   }
-  return {{"artifact", ctx.artifact.string()},
+  return {{"artifact", common_.expert.empty() ? ctx.artifact.string() : ""},
+          {"policy",
+           common_.expert.empty() ? "artifact" : "scripted expert of " + common_.expert + " (mirrored)"},
           {"checkpoint", checkpoint},
           {"task_sources", sources},
           {"environment", describe()},

@@ -40,6 +40,7 @@ struct ClosedLoopOptions {
   int64_t denoising_steps = 0;
   int64_t threads = 0;
   ConfigValue embodiment;
+  std::string expert;
 
   template <class V>
   void visit(V& v) {
@@ -69,6 +70,11 @@ struct ClosedLoopOptions {
             "null, or {env: LAYOUT, policy: LAYOUT}: reorder observation.state (env -> policy) and actions "
             "(policy -> env) by part name. LAYOUT: a convention (gr1, aloha, panda_eef; 'gr1:alphabetical' "
             "sorts its parts by name) or [{part: dim}, ...].");
+    v.field("expert", &expert,
+            "Instead of an artifact's policy: this built-in task's scripted expert (a task config file, or a "
+            "name "
+            "in configs/sim/tasks/) acting on a mirror of the env's physics; the env must report "
+            "observation.privileged.qpos / qvel of the same MJCF (gym_aloha does). One action per step.");
   }
   void validate() const;
 };

@@ -1,5 +1,6 @@
 #include "fluxvla/sim/env.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <fmt/format.h>
@@ -80,6 +81,18 @@ StepResult Env::step(std::span<const double> action) {
   r.reward = staged_reward();
   r.done = r.success || steps_ >= info_.horizon;
   return r;
+}
+
+void Env::mirror_physics(std::span<const double> qpos, std::span<const double> qvel, int64_t steps) {
+  if (static_cast<int>(qpos.size()) != model_->nq || static_cast<int>(qvel.size()) != model_->nv) {
+    throw InvalidArgument(
+        fmt::format("task '{}': mirrored state has {} qpos / {} qvel values, the model has {} / {}",
+                    info_.name, qpos.size(), qvel.size(), model_->nq, model_->nv));
+  }
+  std::copy(qpos.begin(), qpos.end(), data_->qpos);
+  std::copy(qvel.begin(), qvel.end(), data_->qvel);
+  mj_forward(model_.get(), data_.get());
+  steps_ = steps;
 }
 
 void Env::observe(Sample* out) {

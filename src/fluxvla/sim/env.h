@@ -131,6 +131,10 @@ class Env {
   const std::vector<std::string>& cameras() const { return camera_names_; }
   // Renders one camera of the current state (for `fluxvla sim view`): uint8 [H, W, 3].
   void render(const std::string& camera, Array* rgb);
+  // Overwrites the physics state with another simulator's (same MJCF: qpos and qvel in this
+  // model's layout) and sets the step counter, then mj_forward: lets this env's expert act on
+  // an external env it mirrors (eval's MirroredExpert). InvalidArgument on a size mismatch.
+  void mirror_physics(std::span<const double> qpos, std::span<const double> qvel, int64_t steps);
   // World poses (x, y, z, qw, qx, qy, qz) of info().objects then info().fixtures: what reset()
   // placed (configs/sim/eval_states/ pins them for the evaluation seeds).
   std::vector<double> part_poses() const;
