@@ -40,38 +40,8 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::ordered_json;
 
-// The folders searched for task names, in order.
-std::vector<fs::path> task_dirs() {
-  std::vector<fs::path> dirs = {fs::current_path() / "configs" / "sim" / "tasks"};
-  std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    for (fs::path p = exe.parent_path(); !p.empty() && p != p.root_path(); p = p.parent_path()) {
-      if (fs::exists(p / "configs" / "sim" / "tasks")) {
-        dirs.push_back(p / "configs" / "sim" / "tasks");
-        break;
-      }
-    }
-  }
-  return dirs;
-}
-
 fs::path resolve_task(const std::string& task) {
-  if (fs::exists(task)) return task;
-  std::vector<std::string> known;
-  for (const fs::path& d : task_dirs()) {
-    const fs::path p = d / (task + ".yaml");
-    if (fs::exists(p)) return p;
-    if (fs::exists(d)) {
-      for (const auto& e : fs::directory_iterator(d)) {
-        if (e.path().extension() == ".yaml") known.push_back(e.path().stem().string());
-      }
-    }
-  }
-  std::sort(known.begin(), known.end());
-  known.erase(std::unique(known.begin(), known.end()), known.end());
-  throw InvalidArgument(fmt::format("task '{}': no such file or shipped task{} (tasks: {})", task,
-                                    did_you_mean(task, known), join(known)));
+  return sim::resolve_task_config(task, sim::shipped_task_dirs());
 }
 
 const Registry& registry() {
@@ -90,7 +60,7 @@ std::unique_ptr<sim::Task> load(const std::string& task) {
 void cmd_list(bool as_json) {
   ordered_json out = ordered_json::array();
   std::vector<fs::path> files;
-  for (const fs::path& d : task_dirs()) {
+  for (const fs::path& d : sim::shipped_task_dirs()) {
     if (!fs::exists(d)) continue;
     for (const auto& e : fs::directory_iterator(d))
       if (e.path().extension() == ".yaml") files.push_back(e.path());

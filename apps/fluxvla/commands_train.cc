@@ -1,6 +1,5 @@
 // `fluxvla train`, `fluxvla eval`, `fluxvla artifact export|inspect` (issue 7; docs/train.md).
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,6 +13,7 @@
 #include "fluxvla/core/config_io.h"
 #include "fluxvla/core/config_loader.h"
 #include "fluxvla/core/error.h"
+#include "fluxvla/core/process.h"
 #include "fluxvla/data/lerobot/dataset.h"
 #include "fluxvla/data/pipeline/data_config.h"
 #include "fluxvla/eval/evaluator.h"
@@ -21,8 +21,6 @@
 #include "fluxvla/train/artifact.h"
 #include "fluxvla/train/trainer.h"
 #include "modules.h"
-
-extern char** environ;
 
 namespace fluxvla::app {
 
@@ -35,31 +33,6 @@ std::string self_exe() {
   const fs::path p = fs::read_symlink("/proc/self/exe", ec);
   if (ec) throw IoError("cannot locate the fluxvla executable (/proc/self/exe)");
   return p.string();
-}
-
-// Runs argv with extra environment entries; returns the pid.
-pid_t spawn(const std::vector<std::string>& argv, const std::vector<std::string>& extra_env) {
-  std::vector<std::string> env_strings;
-  for (char** e = environ; *e != nullptr; ++e) env_strings.emplace_back(*e);
-  env_strings.insert(env_strings.end(), extra_env.begin(), extra_env.end());
-  std::vector<char*> args, envp;
-  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-  args.push_back(nullptr);
-  for (const auto& e : env_strings) envp.push_back(const_cast<char*>(e.c_str()));
-  envp.push_back(nullptr);
-  pid_t pid = 0;
-  const int rc = posix_spawn(&pid, argv[0].c_str(), nullptr, nullptr, args.data(), envp.data());
-  if (rc != 0) throw IoError(fmt::format("cannot start {}: {}", argv[0], std::strerror(rc)));
-  return pid;
-}
-
-int wait_exit_code(pid_t pid) {
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) return 1;
-  }
-  if (WIFEXITED(status)) return WEXITSTATUS(status);
-  return 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
 }
 
 struct TrainArgs {
@@ -80,7 +53,7 @@ std::vector<std::string> eval_argv(const fs::path& artifact, const TrainArgs& a)
 int run_eval_process(const fs::path& artifact, const TrainArgs& a) {
   std::fprintf(stderr, "eval-after-train: running `fluxvla eval %s` in a fresh process\n",
                artifact.string().c_str());
-  return wait_exit_code(spawn(eval_argv(artifact, a), {}));
+  return wait_exit_code(spawn_process(eval_argv(artifact, a), {}));
 }
 
 // `--nproc N`: N local ranks of this same command, torchrun-style environment, a FileStore.
@@ -91,7 +64,7 @@ int launch_local_ranks(const TrainArgs& a, const std::vector<std::string>& child
   const fs::path result = tmp / "result";
   std::vector<pid_t> pids;
   for (int r = 0; r < a.nproc; ++r) {
-    pids.push_back(spawn(
+    pids.push_back(spawn_process(
         child_args,
         {fmt::format("RANK={}", r), fmt::format("LOCAL_RANK={}", r), fmt::format("WORLD_SIZE={}", a.nproc),
          "FLUXVLA_STORE_FILE=" + store.string(), "FLUXVLA_RESULT_FILE=" + result.string()}));

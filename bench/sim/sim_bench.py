@@ -874,6 +874,11 @@ def bench_datagen(args):
         import traceback
         traceback.print_exc()
         checks.add("benchmark ran to completion", False, error=str(e)[-2000:])
+    return finish(args, result, checks, work)
+
+
+def finish(args, result, checks, work):
+    """Records the agreement checks, writes the JSON, removes the work folder; the exit code."""
     result["agreement"] = checks.items
     result["agreement_ok"] = checks.ok
     write_result(args.out, result)
@@ -1102,12 +1107,7 @@ def bench_aloha(args):
         import traceback
         traceback.print_exc()
         checks.add("benchmark ran to completion", False, error=str(e)[-2000:])
-    result["agreement"] = checks.items
-    result["agreement_ok"] = checks.ok
-    write_result(args.out, result)
-    if not args.keep:
-        shutil.rmtree(work, ignore_errors=True)
-    return 0 if checks.ok else 1
+    return finish(args, result, checks, work)
 
 
 # ---------------------------------------------------------------------------------------------

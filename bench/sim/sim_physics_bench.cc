@@ -26,7 +26,8 @@
 //     (what the env steps). Then, untimed, the same replay on SCENE.xml loaded with mj_loadXML
 //     (the model Python loads). Writes EPISODE_DIR/seed_<s>/final_qpos_{task,xml}.npy [nq] f64.
 //     JSON: {steps, seconds: [per repeat], steps_per_s: [per repeat]}.
-//   sim_physics_bench render TASK.yaml EPISODE_DIR WIDTH HEIGHT DUMP_EVERY CAMERA[,CAMERA...] MODEL SEED [SEED ...]
+//   sim_physics_bench render TASK.yaml EPISODE_DIR WIDTH HEIGHT DUMP_EVERY CAMERA[,CAMERA...] MODEL SEED
+//   [SEED ...]
 //     Render only. MODEL = task: an env with those cameras (the env's own renderer, datagen's
 //     settings: no shadows, reflections or skybox, offsamples 0); MODEL = SCENE.xml: that MJCF
 //     loaded with mj_loadXML and a CameraRenderer with the same settings. Per state t of each
@@ -46,8 +47,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -99,7 +100,8 @@ void restore_model_fields(const fs::path& dir, mjModel* model) {
   auto put = [&](const char* name, auto* field, size_t count) {
     const Array a = io::read_npy(dir / name);
     if (a.nbytes() != count * sizeof(*field))
-      throw FormatError(fmt::format("{}: {} bytes, the model has {}", name, a.nbytes(), count * sizeof(*field)));
+      throw FormatError(
+          fmt::format("{}: {} bytes, the model has {}", name, a.nbytes(), count * sizeof(*field)));
     std::memcpy(field, a.raw(), a.nbytes());
   };
   put("body_pos.npy", model->body_pos, 3 * static_cast<size_t>(model->nbody));
@@ -199,7 +201,8 @@ int physics(const std::string& task_path, const std::string& xml, const fs::path
             const std::vector<uint64_t>& seeds) {
   auto task = load(task_path);
   auto env = task->make_env({.cameras = std::vector<std::string>{}});
-  const int substeps = static_cast<int>(std::lround(1.0 / env->info().control_hz / env->model()->opt.timestep));
+  const int substeps =
+      static_cast<int>(std::lround(1.0 / env->info().control_hz / env->model()->opt.timestep));
   const std::vector<Episode> eps = read_episodes(root, seeds);
   // The env's model copy, with each episode's reset-time fields restored before its replay.
   mjModel* m = const_cast<mjModel*>(env->model());
@@ -249,11 +252,12 @@ std::vector<std::string> split(const std::string& s, char sep) {
 }
 
 int render(const std::string& task_path, const fs::path& root, int width, int height, int dump_every,
-           const std::vector<std::string>& cameras, const std::string& model_source, const std::vector<uint64_t>& seeds) {
+           const std::vector<std::string>& cameras, const std::string& model_source,
+           const std::vector<uint64_t>& seeds) {
   auto task = load(task_path);
   const bool xml = model_source != "task";
-  auto env = task->make_env({.cameras = xml ? std::vector<std::string>{} : cameras, .image_width = width,
-                             .image_height = height});
+  auto env = task->make_env(
+      {.cameras = xml ? std::vector<std::string>{} : cameras, .image_width = width, .image_height = height});
   // MODEL = SCENE.xml: the exported MJCF (mj_loadXML), rendered by a CameraRenderer with the env's
   // settings, to separate the MJCF's rounding from the renderers in the agreement check.
   sim::ModelPtr xml_model;
@@ -266,8 +270,10 @@ int render(const std::string& task_path, const fs::path& root, int width, int he
     if (!xml_model) throw FormatError(fmt::format("{}: {}", model_source, error));
     xml_data.reset(mj_makeData(xml_model.get()));
     sim::prepare_offscreen(xml_model.get(), width, height, 0);
-    xml_renderer = std::make_unique<sim::CameraRenderer>(xml_model.get(), sim::RenderOptions{.width = width, .height = height});
-    for (const std::string& c : cameras) xml_ids.push_back(sim::require_id(xml_model.get(), mjOBJ_CAMERA, c, model_source));
+    xml_renderer = std::make_unique<sim::CameraRenderer>(
+        xml_model.get(), sim::RenderOptions{.width = width, .height = height});
+    for (const std::string& c : cameras)
+      xml_ids.push_back(sim::require_id(xml_model.get(), mjOBJ_CAMERA, c, model_source));
   }
   const std::vector<Episode> eps = read_episodes(root, seeds);
   mjModel* m = xml ? xml_model.get() : const_cast<mjModel*>(env->model());
@@ -287,8 +293,10 @@ int render(const std::string& task_path, const fs::path& root, int width, int he
       if (dump) index.push_back(t);
       for (size_t c = 0; c < cameras.size(); ++c) {
         const double t0 = now_s();
-        if (xml) xml_renderer->render(d, xml_ids[c], &frame);
-        else env->render(cameras[c], &frame);
+        if (xml)
+          xml_renderer->render(d, xml_ids[c], &frame);
+        else
+          env->render(cameras[c], &frame);
         seconds += now_s() - t0;
         ++images;
         if (dump) {
@@ -303,7 +311,8 @@ int render(const std::string& task_path, const fs::path& root, int width, int he
       io::write_npy(e.dir / fmt::format("render_{}{}.npy", xml ? "xml_" : "", name),
                     Array::from_vector(dumps[c], {static_cast<int64_t>(index.size()), height, width, 3}));
     }
-    io::write_npy(e.dir / "render_index.npy", Array::from_vector(index, {static_cast<int64_t>(index.size())}));
+    io::write_npy(e.dir / "render_index.npy",
+                  Array::from_vector(index, {static_cast<int64_t>(index.size())}));
   }
   ordered_json j;
   j["images"] = images;
@@ -322,7 +331,7 @@ int encode(const std::string& frames_path, const std::string& out, const std::st
   o.codec = codec == "h264" ? io::VideoCodec::kH264 : io::VideoCodec::kAv1;
   o.crf = crf;
   o.fps = 20;
-  o.num_threads = 1;  // as the datagen workers
+  o.num_threads = 1;                           // as the datagen workers
   if (preset != "default") o.preset = preset;  // the datagen sets none: the encoder's default
   ordered_json j;
   j["frames"] = frames.dim(0);
@@ -352,13 +361,14 @@ int main(int argc, char** argv) {
     if (mode == "episodes" && argc >= 8) {
       const std::string cams = argv[6];
       return episodes(argv[2], argv[3], std::stoi(argv[4]), std::stoi(argv[5]),
-                      cams == "-" ? std::vector<std::string>{} : split(cams, ','), parse_seeds(argc, argv, 7));
+                      cams == "-" ? std::vector<std::string>{} : split(cams, ','),
+                      parse_seeds(argc, argv, 7));
     }
     if (mode == "physics" && argc >= 7)
       return physics(argv[2], argv[3], argv[4], std::stoi(argv[5]), parse_seeds(argc, argv, 6));
     if (mode == "render" && argc >= 10)
-      return render(argv[2], argv[3], std::stoi(argv[4]), std::stoi(argv[5]), std::stoi(argv[6]), split(argv[7], ','),
-                    argv[8], parse_seeds(argc, argv, 9));
+      return render(argv[2], argv[3], std::stoi(argv[4]), std::stoi(argv[5]), std::stoi(argv[6]),
+                    split(argv[7], ','), argv[8], parse_seeds(argc, argv, 9));
     if (mode == "encode" && argc == 8)
       return encode(argv[2], argv[3], argv[4], std::stoi(argv[5]), argv[6], std::stoi(argv[7]));
     std::fprintf(stderr, "usage: see the comment at the top of bench/sim/sim_physics_bench.cc\n");

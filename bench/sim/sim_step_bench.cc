@@ -18,8 +18,8 @@
 //     ACTION   expert: the scripted expert's actions (after it gives up, its last action held);
 //              or a comma-separated list of action_dim values held fixed (e.g. the start pose)
 //     DUMP_DIR when given: writes qpos0.npy [nq], qvel0.npy [nv], ctrl0.npy [nu] f64 (after reset),
-//              qpos_final.npy [nq] f64 (after the timed steps) and frame0_<camera>.npy [H, W, 3] u8 (the first observation's image
-//              of each camera, after reset) for the agreement checks.
+//              qpos_final.npy [nq] f64 (after the timed steps) and frame0_<camera>.npy [H, W, 3] u8 (the
+//              first observation's image of each camera, after reset) for the agreement checks.
 //   Timed per control step (after WARMUP untimed ones): step (physics: 10 substeps of 2 ms for
 //   ALOHA, mj_forward, reward / success) and observe (render + state), separately.
 //   Prints JSON {steps, step_ms, observe_ms, total_ms (medians over the steps and their means), ...}.
@@ -73,7 +73,9 @@ double median(std::vector<double> v) {
   const size_t n = v.size();
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
-double mean(const std::vector<double>& v) { return std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size()); }
+double mean(const std::vector<double>& v) {
+  return std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+}
 
 int run(int argc, char** argv) {
   if (argc != 10 && argc != 11) {
@@ -87,7 +89,8 @@ int run(int argc, char** argv) {
   const uint64_t seed = std::stoull(argv[8]);
   const std::string action_arg = argv[9];
   const std::string dump_dir = argc == 11 ? argv[10] : "";
-  if (mode != "env" && mode != "gym_aloha" && mode != "none") throw InvalidArgument("MODE: env | gym_aloha | none");
+  if (mode != "env" && mode != "gym_aloha" && mode != "none")
+    throw InvalidArgument("MODE: env | gym_aloha | none");
 
   Registry registry;
   sim::register_sim(registry);
@@ -108,7 +111,8 @@ int run(int argc, char** argv) {
     for (const std::string& c : cameras) {
       camera_ids.push_back(sim::require_id(render_model.get(), mjOBJ_CAMERA, c, "sim_step_bench"));
       renderers.push_back(std::make_unique<sim::CameraRenderer>(
-          render_model.get(), sim::RenderOptions{.width = width, .height = height, .shadows = true, .reflections = true}));
+          render_model.get(),
+          sim::RenderOptions{.width = width, .height = height, .shadows = true, .reflections = true}));
     }
   }
   env->reset(seed);
@@ -121,7 +125,8 @@ int run(int argc, char** argv) {
     const std::vector<std::string> v = split(action_arg, ',');
     if (static_cast<int>(v.size()) != action_dim)
       throw InvalidArgument(fmt::format("ACTION: {} values, the task takes {}", v.size(), action_dim));
-    for (int i = 0; i < action_dim; ++i) action[static_cast<size_t>(i)] = std::stod(v[static_cast<size_t>(i)]);
+    for (int i = 0; i < action_dim; ++i)
+      action[static_cast<size_t>(i)] = std::stod(v[static_cast<size_t>(i)]);
   }
   const mjModel* m = env->model();
   std::vector<double> qpos0(env->data()->qpos, env->data()->qpos + m->nq);
@@ -129,16 +134,19 @@ int run(int argc, char** argv) {
   Sample obs;
   auto observe = [&] {
     env->observe(&obs);
-    for (size_t c = 0; c < renderers.size(); ++c) renderers[c]->render(env->data(), camera_ids[c], &images[c]);
+    for (size_t c = 0; c < renderers.size(); ++c)
+      renderers[c]->render(env->data(), camera_ids[c], &images[c]);
   };
   observe();
   if (!dump_dir.empty()) {
     fs::create_directories(dump_dir);
     io::write_npy(fs::path(dump_dir) / "qpos0.npy", Array::from_vector(qpos0, {m->nq}));
-    io::write_npy(fs::path(dump_dir) / "qvel0.npy",
-                  Array::from_vector(std::vector<double>(env->data()->qvel, env->data()->qvel + m->nv), {m->nv}));
-    io::write_npy(fs::path(dump_dir) / "ctrl0.npy",
-                  Array::from_vector(std::vector<double>(env->data()->ctrl, env->data()->ctrl + m->nu), {m->nu}));
+    io::write_npy(
+        fs::path(dump_dir) / "qvel0.npy",
+        Array::from_vector(std::vector<double>(env->data()->qvel, env->data()->qvel + m->nv), {m->nv}));
+    io::write_npy(
+        fs::path(dump_dir) / "ctrl0.npy",
+        Array::from_vector(std::vector<double>(env->data()->ctrl, env->data()->ctrl + m->nu), {m->nu}));
     for (size_t c = 0; c < cameras.size(); ++c) {
       const Array& img = own_renderer ? obs.array("observation.images." + env->cameras()[c]) : images[c];
       io::write_npy(fs::path(dump_dir) / fmt::format("frame0_{}.npy", cameras[c]), img);
@@ -149,8 +157,10 @@ int run(int argc, char** argv) {
   std::vector<double> step_s, observe_s;
   for (int k = 0; k < warmup + steps; ++k) {
     if (expert_active) {
-      if (expert->act(*env, action.data())) ++expert_steps;
-      else expert_active = false;  // holds its last action
+      if (expert->act(*env, action.data()))
+        ++expert_steps;
+      else
+        expert_active = false;  // holds its last action
     }
     const double t0 = now_s();
     env->step(action);
@@ -165,8 +175,9 @@ int run(int argc, char** argv) {
   std::vector<double> total_s(step_s.size());
   for (size_t i = 0; i < step_s.size(); ++i) total_s[i] = step_s[i] + observe_s[i];
   if (!dump_dir.empty())
-    io::write_npy(fs::path(dump_dir) / "qpos_final.npy",
-                  Array::from_vector(std::vector<double>(env->data()->qpos, env->data()->qpos + m->nq), {m->nq}));
+    io::write_npy(
+        fs::path(dump_dir) / "qpos_final.npy",
+        Array::from_vector(std::vector<double>(env->data()->qpos, env->data()->qpos + m->nq), {m->nq}));
   ordered_json j;
   j["mode"] = mode;
   j["cameras"] = cameras;

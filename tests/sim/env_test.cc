@@ -86,7 +86,8 @@ TEST_F(EnvTest, DomainRandomizationChangesAppearanceNotPlacement) {
     // The same placement; only the 0.3 s settle differs a little with other masses and friction.
     const std::vector<double> pa = a->part_poses(), pb = b->part_poses();
     ASSERT_EQ(pa.size(), pb.size());
-    for (size_t i = 0; i < pa.size(); ++i) EXPECT_NEAR(pa[i], pb[i], 1e-3) << "seed " << seed << " value " << i;
+    for (size_t i = 0; i < pa.size(); ++i)
+      EXPECT_NEAR(pa[i], pb[i], 1e-3) << "seed " << seed << " value " << i;
     EXPECT_EQ(a->instruction(), b->instruction());
     const int g = mj_name2id(a->model(), mjOBJ_GEOM, "cube");
     differ += a->model()->geom_rgba[4 * g + 1] != b->model()->geom_rgba[4 * g + 1];

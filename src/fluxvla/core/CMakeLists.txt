@@ -12,6 +12,7 @@ fluxvla_add_library(core
     logging.cc
     option_type.cc
     options.cc
+    process.cc
     registry.cc
     rng.cc
     sample.cc

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/core/rng.h"
 #include "fluxvla/data/pipeline/data_config.h"
 #include "fluxvla/io/video_encoder.h"
 #include "fluxvla/models/tensor_convert.h"
@@ -18,12 +19,10 @@ namespace {
 
 constexpr std::string_view kImagePrefix = "observation.images.";
 
-// Why a mix and not seed + chunk: neighbouring episode seeds must not share noise streams
+// An independent stream per (episode, chunk): neighbouring episode seeds must not share noise
 // shifted by one chunk.
 uint64_t chunk_seed(uint64_t episode_seed, int64_t chunk) {
-  uint64_t x = episode_seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(chunk) + 1;
-  x ^= x >> 30, x *= 0xBF58476D1CE4E5B9ull, x ^= x >> 27, x *= 0x94D049BB133111EBull, x ^= x >> 31;
-  return x;
+  return Rng(episode_seed).fork(static_cast<uint64_t>(chunk)).next_u64();
 }
 
 // Zero-pads a 1-D float array to `dim` values (the dataset padded object poses to its widest task).

@@ -2,13 +2,13 @@
 
 #include <algorithm>
 #include <chrono>
-#include <fstream>
 #include <map>
 #include <set>
 #include <thread>
 
 #include "fluxvla/core/logging.h"
 #include "fluxvla/core/text.h"
+#include "fluxvla/data/lerobot/info.h"
 #include "fluxvla/eval/mirrored_expert.h"
 #include "fluxvla/io/atomic_file_writer.h"
 #include "fluxvla/sim/datagen.h"
@@ -39,20 +39,21 @@ void ClosedLoopOptions::validate() const {
 
 namespace {
 
-// Camera frame size of the training dataset (meta/info.json of data.dataset.root), if readable.
+// Camera frame size of the training dataset (its meta/info.json), if it is still readable.
 std::optional<std::pair<int, int>> training_image_size(const train::Policy& policy) {
   const ConfigValue* data = policy.config.find("data");
   const ConfigValue* ds = data ? data->find("dataset") : nullptr;
   const ConfigValue* root = ds ? ds->find("root") : nullptr;
   if (!root || !root->is_string() || policy.env.cameras.empty()) return std::nullopt;
-  std::ifstream in(fs::path(root->as_string()) / "meta" / "info.json");
-  if (!in) return std::nullopt;
   try {
-    const nlohmann::json info = nlohmann::json::parse(in);
-    const auto& shape = info.at("features").at(policy.env.cameras.front()).at("shape");
-    return std::pair{shape.at(1).get<int>(), shape.at(0).get<int>()};  // [H, W, 3]
-  } catch (const nlohmann::json::exception&) {
-    return std::nullopt;
+    const data::lerobot::DatasetInfo info = data::lerobot::DatasetInfo::load(root->as_string());
+    const data::lerobot::FeatureSpec& f = info.feature(policy.env.cameras.front());
+    if (f.shape.size() != 3) return std::nullopt;
+    const int64_t h = f.channels_first ? f.shape[1] : f.shape[0],
+                  w = f.channels_first ? f.shape[2] : f.shape[1];
+    return std::pair{static_cast<int>(w), static_cast<int>(h)};
+  } catch (const Error&) {
+    return std::nullopt;  // moved or deleted since training: the model's input size is used
   }
 }
 
@@ -97,7 +98,7 @@ ojson ClosedLoopEvaluator::evaluate(const Registry& registry, const EvalContext&
   }
   const std::vector<EpisodeSpec> plan = make_plan(ctx);
   std::vector<EpisodeResult> done = prepare_output(ctx, plan);
-  const std::vector<EpisodeSpec> todo = remaining(plan, done);
+  const std::vector<EpisodeSpec> pending = remaining(plan, done);
 
   ShardOptions so;
   so.workers = ctx.workers.value_or(common_.workers);
@@ -108,8 +109,9 @@ ojson ClosedLoopEvaluator::evaluate(const Registry& registry, const EvalContext&
   for (const EpisodeResult& r : done) so.successes_before += r.success ? 1 : 0;
   if (!done.empty())
     std::fprintf(stderr, "[eval] resuming: %zu of %zu episodes already recorded\n", done.size(), plan.size());
-  ShardOutcome outcome = run_sharded(
-      todo, so, ctx.out_dir, [&](int64_t worker) { return make_worker(registry, ctx, worker, so.workers); });
+  ShardOutcome outcome = run_sharded(pending, so, ctx.out_dir, [&](int64_t worker) {
+    return make_worker(registry, ctx, worker, so.workers);
+  });
 
   EvalReportInput in;
   in.evaluator = name_;
@@ -225,10 +227,12 @@ EpisodeFn ClosedLoopEvaluator::make_worker(const Registry& registry, const EvalC
   RolloutOptions ro;
   ro.execute_steps = common_.execute_steps;
   if (!common_.expert.empty()) {
-    const fs::path file = common_.expert.find('/') != std::string::npos || common_.expert.ends_with(".yaml")
-                              ? fs::path(common_.expert)
-                              : fs::path("configs/sim/tasks") / (common_.expert + ".yaml");
-    if (!fs::exists(file)) throw ConfigError(fmt::format("eval.expert: no task config {}", file.string()));
+    fs::path file;
+    try {
+      file = sim::resolve_task_config(common_.expert, sim::shipped_task_dirs(), ctx.config_dir);
+    } catch (const ConfigError& e) {
+      throw ConfigError(fmt::format("eval.expert: {}", e.what()));
+    }
     std::shared_ptr<const sim::Task> task = sim::load_task(registry, file);
     sim::EnvOptions mirror;
     mirror.cameras = std::vector<std::string>{};

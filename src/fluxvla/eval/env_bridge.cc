@@ -1,7 +1,6 @@
 #include "fluxvla/eval/env_bridge.h"
 
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,11 +13,10 @@
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/logging.h"
+#include "fluxvla/core/process.h"
 #include "fluxvla/core/text.h"
 #include "fluxvla/eval/closed_loop_evaluator.h"
 #include "fluxvla/serve/wire_codec.h"
-
-extern char** environ;
 
 namespace fluxvla::eval {
 
@@ -182,12 +180,11 @@ class ServerProcess {
       for (size_t p = a.find("{endpoint}"); p != std::string::npos; p = a.find("{endpoint}"))
         a.replace(p, 10, endpoint);
     }
-    std::vector<char*> args;
-    for (std::string& a : argv) args.push_back(a.data());
-    args.push_back(nullptr);
-    const int rc = posix_spawnp(&pid_, argv[0].c_str(), nullptr, nullptr, args.data(), environ);
-    if (rc != 0)
-      throw IoError(fmt::format("env bridge: cannot start '{}': {}", join(argv, " "), std::strerror(rc)));
+    try {
+      pid_ = spawn_process(argv);
+    } catch (const IoError& e) {
+      throw IoError(fmt::format("env bridge: {}", e.what()));
+    }
     command_ = join(argv, " ");
   }
   ~ServerProcess() {

@@ -141,12 +141,12 @@ class ProgressLine {
 
 }  // namespace
 
-ShardOutcome run_sharded(const std::vector<EpisodeSpec>& todo, const ShardOptions& o, const fs::path& out_dir,
-                         const std::function<EpisodeFn(int64_t)>& make_worker) {
+ShardOutcome run_sharded(const std::vector<EpisodeSpec>& pending, const ShardOptions& o,
+                         const fs::path& out_dir, const std::function<EpisodeFn(int64_t)>& make_worker) {
   if (o.workers < 1) throw ConfigError(fmt::format("workers: must be >= 1 (got {})", o.workers));
   fs::create_directories(out_dir / "workers");
   std::vector<std::vector<EpisodeSpec>> assigned(static_cast<size_t>(o.workers));
-  for (const EpisodeSpec& s : todo) {
+  for (const EpisodeSpec& s : pending) {
     const int64_t key = o.by == ShardBy::kEpisode ? s.index : s.task;
     assigned[static_cast<size_t>(key % o.workers)].push_back(s);
   }

@@ -1,6 +1,6 @@
 // Sharded episode scheduling for closed-loop evaluators (issue 15 "Scheduling and results").
 //
-// run_sharded() runs `todo` on `workers` processes. With one worker the episodes run in this
+// run_sharded() runs `pending` on `workers` processes. With one worker the episodes run in this
 // process; with N > 1 each worker is a fork() of this process made before any policy is loaded
 // (the per-worker setup `make_worker` runs in the child, so libtorch is initialized after the
 // fork, never inherited). Episodes go to workers by plan index (kEpisode: index mod N) or by
@@ -43,7 +43,7 @@ struct ShardOutcome {
   std::vector<WorkerFailure> failures;
 };
 
-ShardOutcome run_sharded(const std::vector<EpisodeSpec>& todo, const ShardOptions& options,
+ShardOutcome run_sharded(const std::vector<EpisodeSpec>& pending, const ShardOptions& options,
                          const std::filesystem::path& out_dir,
                          const std::function<EpisodeFn(int64_t worker)>& make_worker);
 

@@ -44,17 +44,6 @@ struct SimEvaluatorOptions {
   }
 };
 
-bool looks_like_path(const std::string& s) {
-  return s.find('/') != std::string::npos || s.ends_with(".yaml") || s.ends_with(".yml");
-}
-
-fs::path resolve_file(const std::string& p, const fs::path& config_dir) {
-  const fs::path path(p);
-  if (path.is_absolute()) return path;
-  if (!config_dir.empty() && fs::exists(config_dir / path)) return config_dir / path;
-  return path;
-}
-
 // The suite of a task config without building the scene.
 std::string suite_of(const fs::path& file) {
   const ConfigValue root = load_config(file.string());
@@ -72,16 +61,11 @@ class SimEvaluator final : public ClosedLoopEvaluator {
   std::vector<TaskRef> resolve_tasks(const Registry& registry, const EvalContext& ctx) override {
     std::vector<fs::path> files;
     for (const std::string& t : o_.tasks) {
-      fs::path f =
-          looks_like_path(t) ? resolve_file(t, ctx.config_dir) : fs::path(o_.task_dir) / (t + ".yaml");
-      if (!fs::exists(f)) {
-        std::vector<std::string> known;
-        if (fs::is_directory(o_.task_dir))
-          for (const auto& e : fs::directory_iterator(o_.task_dir)) known.push_back(e.path().stem().string());
-        throw ConfigError(fmt::format("eval.tasks: no task config '{}' ({} does not exist){}", t, f.string(),
-                                      did_you_mean(t, known)));
+      try {
+        files.push_back(sim::resolve_task_config(t, {fs::path(o_.task_dir)}, ctx.config_dir));
+      } catch (const ConfigError& e) {
+        throw ConfigError(fmt::format("eval.tasks: {}", e.what()));
       }
-      files.push_back(f);
     }
     if (!o_.suite.empty()) {
       if (!fs::is_directory(o_.task_dir)) {

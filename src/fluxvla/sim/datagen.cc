@@ -129,6 +129,42 @@ std::unique_ptr<Task> load_task(const Registry& registry, const fs::path& path) 
   return registry.build<Task>(block != nullptr ? *block : root, block != nullptr ? "task" : "");
 }
 
+std::vector<fs::path> shipped_task_dirs() {
+  std::vector<fs::path> dirs = {fs::current_path() / "configs" / "sim" / "tasks"};
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    for (fs::path p = exe.parent_path(); !p.empty() && p != p.root_path(); p = p.parent_path()) {
+      if (fs::exists(p / "configs" / "sim" / "tasks")) {
+        dirs.push_back(p / "configs" / "sim" / "tasks");
+        break;
+      }
+    }
+  }
+  return dirs;
+}
+
+fs::path resolve_task_config(const std::string& task, const std::vector<fs::path>& dirs,
+                             const fs::path& base_dir) {
+  if (!base_dir.empty() && fs::path(task).is_relative() && fs::exists(base_dir / task))
+    return base_dir / task;
+  if (fs::exists(task) && !fs::is_directory(task)) return task;
+  std::vector<std::string> known;
+  for (const fs::path& d : dirs) {
+    const fs::path p = d / (task + ".yaml");
+    if (fs::exists(p)) return p;
+    if (fs::is_directory(d)) {
+      for (const auto& e : fs::directory_iterator(d))
+        if (e.path().extension() == ".yaml") known.push_back(e.path().stem().string());
+    }
+  }
+  std::sort(known.begin(), known.end());
+  known.erase(std::unique(known.begin(), known.end()), known.end());
+  throw ConfigError(
+      fmt::format("no task config '{}': not a file, and no shipped task of that name{} (tasks: {})", task,
+                  did_you_mean(task, known), join(known)));
+}
+
 EpisodeRecording record_episode(Env* env, uint64_t seed, const ExpertOptions& expert_options,
                                 int64_t object_slots) {
   EpisodeRecording rec;

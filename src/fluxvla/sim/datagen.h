@@ -124,4 +124,14 @@ DatagenReport run_datagen(const Registry& registry, const DatagenOptions& option
 // Loads a task config (a `{type: TabletopTask, ...}` file or a file whose `task:` key holds one).
 std::unique_ptr<Task> load_task(const Registry& registry, const std::filesystem::path& path);
 
+// The folders shipped task names are looked up in, in order: ./configs/sim/tasks, then the first
+// configs/sim/tasks above the running binary.
+std::vector<std::filesystem::path> shipped_task_dirs();
+// A task given as a config file (tried under `base_dir` first when it is set, then as given) or
+// as a name looked up as <dir>/<name>.yaml in `dirs`. Throws ConfigError naming the task, with a
+// did-you-mean and the names found.
+std::filesystem::path resolve_task_config(const std::string& task,
+                                          const std::vector<std::filesystem::path>& dirs,
+                                          const std::filesystem::path& base_dir = {});
+
 }  // namespace fluxvla::sim

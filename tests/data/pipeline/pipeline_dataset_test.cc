@@ -422,19 +422,20 @@ TEST_F(PipelineDatasetTest, ConcatKeysJoinsAlongTheLastAxisAndNamesShapeMismatch
       registry_, parse_yaml("[{type: ConcatKeys, keys: [observation.state, poses], out: observation.state}]"),
       "data.transforms", TransformEnv{});
   Sample s;
-  s.set("observation.state", Array::from_vector<float>({1, 2, 3, 4}, {2, 2}));    // [T=2, 2]
+  s.set("observation.state", Array::from_vector<float>({1, 2, 3, 4}, {2, 2}));   // [T=2, 2]
   s.set("poses", Array::from_vector<double>({10, 11, 12, 20, 21, 22}, {2, 3}));  // [T=2, 3] float64
   p.apply(s, 0, 0, 0, false);
   EXPECT_FALSE(s.contains("poses"));
-  EXPECT_TRUE(s.array("observation.state").equals(
-      Array::from_vector<float>({1, 2, 10, 11, 12, 3, 4, 20, 21, 22}, {2, 5})));
+  EXPECT_TRUE(s.array("observation.state")
+                  .equals(Array::from_vector<float>({1, 2, 10, 11, 12, 3, 4, 20, 21, 22}, {2, 5})));
   Sample bad;
   bad.set("observation.state", Array::from_vector<float>({1, 2, 3, 4}, {2, 2}));
   bad.set("poses", Array::from_vector<float>({1, 2, 3}, {1, 3}));
   FLUXVLA_EXPECT_THROW_WITH(p.apply(bad, 0, 0, 0, false), InvalidArgument, "data.transforms[0] (ConcatKeys)",
                             "'poses' is float32[1, 3]", "except in the last axis");
   FLUXVLA_EXPECT_THROW_WITH(
-      TransformPipeline::build(registry_, parse_yaml("[{type: ConcatKeys, keys: [a], out: b}]"), "t", TransformEnv{}),
+      TransformPipeline::build(registry_, parse_yaml("[{type: ConcatKeys, keys: [a], out: b}]"), "t",
+                               TransformEnv{}),
       ConfigError, "at least two keys");
 }
 
