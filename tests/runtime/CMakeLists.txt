@@ -5,3 +5,9 @@ foreach(name jerk_profile joint_qp joint_mpc jerk_filter jointwise_post_processo
     LIBS fluxvla::runtime
     LABELS runtime TIMEOUT 120)
 endforeach()
+foreach(name rtc chunk_schedule sensor_sync runner)
+  fluxvla_add_test(runtime_${name}_test
+    SOURCES ${name}_test.cc
+    LIBS fluxvla::runtime
+    LABELS runtime TIMEOUT 120)
+endforeach()
