@@ -24,17 +24,30 @@ TEST(SensorSync, PairsTheClosestCameraFrameWithTheState) {
   for (int i = 0; i < 5; ++i) s.state->push(frame(1.0 + 0.05 * i, 0.001, static_cast<float>(i)));
   for (int i = 0; i < 5; ++i) s.camera->push(frame(1.004 + 0.05 * i, 0.03, static_cast<float>(10 + i)));
   Sample out;
-  // At 1.205 the newest state is 1.2 (visible), the camera frame stamped 1.204 is not yet
-  // (available 1.234): the closest visible is 1.154, 46 ms away: misaligned.
+  // At 1.205 the newest state is 1.2 (visible) but the camera frame stamped 1.204 is not yet
+  // (available 1.234): the observation waits for the camera, at the state of 1.15.
   SyncResult r = s.sync.sync(1.205, &out);
-  EXPECT_EQ(r.problem, SyncProblem::kMisaligned);
-  EXPECT_EQ(r.stream, "observation.images.wrist");
-  EXPECT_FALSE(out.contains("observation.state"));
+  ASSERT_TRUE(r.ok()) << r.detail;
+  EXPECT_DOUBLE_EQ(r.t_obs, 1.15);
+  EXPECT_FLOAT_EQ(out.array("observation.state").span<float>()[0], 3.0f);
+  EXPECT_FLOAT_EQ(out.array("observation.images.wrist").span<float>()[0], 13.0f);
   // At 1.24 the 1.204 frame is visible.
   r = s.sync.sync(1.24, &out);
   ASSERT_TRUE(r.ok()) << r.detail;
   EXPECT_DOUBLE_EQ(r.t_obs, 1.2);
   EXPECT_FLOAT_EQ(out.array("observation.images.wrist").span<float>()[0], 14.0f);
+}
+
+TEST(SensorSync, ReportsAMisalignedStream) {
+  Streams s;
+  for (int i = 0; i < 5; ++i) s.state->push(frame(1.0 + 0.05 * i, 0.0, static_cast<float>(i)));
+  for (int i = 0; i < 5; ++i) s.camera->push(frame(1.025 + 0.05 * i, 0.0, static_cast<float>(i)));  // 25 ms off
+  Sample out;
+  const SyncResult r = s.sync.sync(1.25, &out);
+  EXPECT_EQ(r.problem, SyncProblem::kMisaligned);
+  EXPECT_EQ(r.stream, "observation.images.wrist");
+  EXPECT_NE(r.detail.find("tolerance 20.0 ms"), std::string::npos) << r.detail;
+  EXPECT_FALSE(out.contains("observation.state"));
 }
 
 TEST(SensorSync, ReportsMissingAndStaleStreams) {

@@ -1,6 +1,6 @@
 # The simulation layer (src/fluxvla/sim): scenes, rendering, predicates, physics sanity, envs,
 # experts on every shipped task, data generation. No libtorch.
-foreach(name scene render predicates physics env datagen)
+foreach(name scene render predicates physics env datagen sim_operator)
   fluxvla_add_test(sim_${name}_test SOURCES ${name}_test.cc sim_test_util.h LIBS fluxvla::sim LABELS sim)
 endforeach()
 # Every shipped task's expert over its 50 evaluation seeds (~1 min state-only).

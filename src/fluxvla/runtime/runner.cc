@@ -18,6 +18,10 @@
 
 namespace fluxvla::runtime {
 
+namespace {
+constexpr double kSensorStartTimeout = 5.0;
+}
+
 void sleep_until_monotonic(double t) {
   timespec ts;
   ts.tv_sec = static_cast<time_t>(std::floor(t));
@@ -189,6 +193,7 @@ class DeploymentRunner::Run {
     r_.operator_.start(r_.o_.seed);
     operator_started_ = true;
     if (r_.o_.asynchronous) worker_ = std::thread([this] { inference_thread(); });
+    wait_for_sensors();
     t0_ = monotonic_seconds();
     episode_start_ = t0_;
   }
@@ -213,7 +218,9 @@ class DeploymentRunner::Run {
         report_.stop_reason = "duration";
         return;
       }
-      if (!episode_bookkeeping(tick)) return;
+      const EpisodeStep ep = episode_bookkeeping(tick);
+      if (ep == EpisodeStep::kStop) return;
+      if (ep == EpisodeStep::kBegan) continue;  // the new episode's first tick is the next one
       install_finished(tick);
       Sample obs;
       const double t_obs = observe(now, &obs);
@@ -253,15 +260,16 @@ class DeploymentRunner::Run {
     }
   }
 
-  // false: the run ends (episode limit reached).
-  bool episode_bookkeeping(double tick) {
+  enum class EpisodeStep { kRunning, kBegan, kStop };
+
+  EpisodeStep episode_bookkeeping(double tick) {
     const EpisodeStatus st = r_.operator_.episode_status();
-    if (!st.done) return true;
+    if (!st.done) return EpisodeStep::kRunning;
     report_.episodes.push_back({st.episode, st.success, st.steps, tick - episode_start_});
     log_info("episode {}: {} after {} steps", st.episode, st.success ? "success" : "failure", st.steps);
     if (r_.o_.episodes > 0 && static_cast<int64_t>(report_.episodes.size()) >= r_.o_.episodes) {
       report_.stop_reason = "episodes";
-      return false;
+      return EpisodeStep::kStop;
     }
     {
       std::lock_guard lock(mutex_);
@@ -273,8 +281,25 @@ class DeploymentRunner::Run {
     if (r_.postprocessor_) r_.postprocessor_->reset();
     schedule_.reset();
     r_.operator_.begin_episode(r_.o_.seed + static_cast<uint64_t>(report_.episodes.size()));
+    wait_for_sensors();
     episode_start_ = monotonic_seconds();
-    return true;
+    return EpisodeStep::kBegan;
+  }
+
+  // Streams start (and restart after a new episode) with their latency: wait until a first
+  // synchronized observation exists instead of reporting that as a sensor problem.
+  void wait_for_sensors() {
+    const double deadline = monotonic_seconds() + kSensorStartTimeout;
+    SyncResult s;
+    for (;;) {
+      Sample obs;
+      s = r_.operator_.observe(monotonic_seconds(), &obs);
+      if (s.ok()) return;
+      if (monotonic_seconds() > deadline) break;
+      sleep_until_monotonic(monotonic_seconds() + 1e-3);
+    }
+    throw Error(fmt::format("operator {}: no synchronized observation within {} s of its start: {} ({})",
+                            r_.operator_.info().name, kSensorStartTimeout, s.detail, to_string(s.problem)));
   }
 
   // The observation's stamp, or -1 on a sensor problem (recorded; hold mode drops the chunk).

@@ -4,7 +4,8 @@
 // optional trajectory PostProcessor with its stitching state) -> execute (the operator's
 // command channel, one command per control tick).
 //
-// Phases of run(): setup (capability checks, operator start, the inference thread) -> the tick
+// Phases of run(): setup (capability checks, operator start, the inference thread, the first
+// synchronized observation: an operator without one within 5 s is an error) -> the tick
 // loop -> finish (hold, join, stop; also on every error path). Each tick at t0 + k * dt:
 //   1. episode bookkeeping (episodic operators: an ended episode is recorded and the next
 //      begins; the policy, schedule and post-processor are reset);

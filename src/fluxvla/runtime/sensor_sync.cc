@@ -40,10 +40,10 @@ bool SensorBuffer::closest_visible(double now, double stamp, SensorFrame* out) c
   return true;
 }
 
-bool SensorBuffer::newest_visible(double now, SensorFrame* out) const {
+bool SensorBuffer::newest_visible(double now, SensorFrame* out, double max_stamp) const {
   std::lock_guard lock(mutex_);
   for (auto it = frames_.rbegin(); it != frames_.rend(); ++it) {
-    if (it->available_s <= now) {
+    if (it->available_s <= now && it->stamp_s <= max_stamp) {
       *out = *it;
       return true;
     }
@@ -95,6 +95,20 @@ SyncResult SensorSynchronizer::sync(double now, Sample* out) const {
     r.detail = fmt::format("{}: no frame", reference.key());
     return r;
   }
+  // The newest time every other stream has reached.
+  double bound = std::numeric_limits<double>::infinity();
+  for (size_t i = 1; i < streams_.size(); ++i) {
+    SensorFrame f;
+    if (!streams_[i]->newest_visible(now, &f)) {
+      r.problem = SyncProblem::kMissing;
+      r.stream = streams_[i]->key();
+      r.detail = fmt::format("{}: no frame", r.stream);
+      return r;
+    }
+    bound = std::min(bound, f.stamp_s);
+  }
+  // None old enough: keep the newest (the misalignment is reported below).
+  if (std::isfinite(bound)) reference.newest_visible(now, &ref, bound + o_.tolerance_s);
   r.t_obs = ref.stamp_s;
   if (now - ref.stamp_s > o_.max_age_s) {
     r.problem = SyncProblem::kStale;

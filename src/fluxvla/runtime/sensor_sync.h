@@ -5,8 +5,10 @@
 // (when the sensor captured it) and the time it became available to the consumer (capture
 // + transport latency); a frame is invisible before its available time. Thread-safe: one
 // producer thread pushes while the runner reads.
-// SensorSynchronizer::sync(now): the reference stream's newest visible frame fixes the
-// observation time t_obs; every other stream contributes its visible frame closest to t_obs.
+// SensorSynchronizer::sync(now): the observation time t_obs is the stamp of the newest reference
+// frame (the state) that every stream can match: at or before the oldest of the other streams'
+// newest visible stamps (+ tolerance), so a slow camera delays the observation instead of being
+// paired with a newer state; every other stream contributes its visible frame closest to t_obs.
 // Problems, each naming the stream: missing (no visible frame), stale (now - t_obs above
 // max_age_s), misaligned (|stamp - t_obs| above tolerance_s). Rate monitors: each stream's
 // frame rate over the last second is compared with its nominal rate; below min_rate_fraction
@@ -16,6 +18,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -40,7 +43,9 @@ class SensorBuffer {
   void push(SensorFrame frame);
   // The visible frame (available_s <= now) closest to `stamp`; false when none is visible.
   bool closest_visible(double now, double stamp, SensorFrame* out) const;
-  bool newest_visible(double now, SensorFrame* out) const;
+  // The newest visible frame stamped at or before `max_stamp`.
+  bool newest_visible(double now, SensorFrame* out,
+                      double max_stamp = std::numeric_limits<double>::infinity()) const;
   // Frames stamped within (now - window_s, now]; -1 while the stream is younger than the window.
   int64_t visible_count_since(double now, double window_s) const;
   void clear();

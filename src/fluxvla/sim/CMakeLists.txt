@@ -15,7 +15,8 @@ fluxvla_add_library(sim
     renderer.cc
     scene.cc
     sim.cc
+    sim_operator.cc
     tabletop_expert.cc
     tabletop_task.cc
-  PUBLIC_LIBS fluxvla::core fluxvla::data fluxvla::mujoco Eigen3::Eigen
+  PUBLIC_LIBS fluxvla::core fluxvla::data fluxvla::runtime fluxvla::mujoco Eigen3::Eigen
   PRIVATE_LIBS ${CMAKE_DL_LIBS})

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "fluxvla/core/rng.h"
 #include "test_support.h"
@@ -67,6 +69,38 @@ TEST_F(JerkProfileTest, RandomStartsReachTargetWithinLimits) {
       ASSERT_LE(std::fabs(x.acceleration), l.max_acceleration * (1 + 1e-9)) << "case " << c;
     }
   }
+}
+
+TEST_F(JerkProfileTest, ClosedFormSelectionMatchesSearch) {
+  FLUXVLA_TEST_SEED_SCOPE(seed, 13);
+  Rng rng(seed);
+  double worst_ratio = 0, worst_end = 0;
+  for (int c = 0; c < test_repeat(20000); ++c) {
+    const KinematicLimits l{rng.uniform(0.2, 6), rng.uniform(0.5, 30), rng.uniform(1, 80)};
+    JointState s;
+    do {
+      s = {rng.uniform(-2, 2), rng.uniform(-l.max_velocity, l.max_velocity),
+           rng.uniform(-l.max_acceleration, l.max_acceleration)};
+      // Some cases without acceleration or velocity (the ends of the selection's segments).
+      if (c % 3 == 1) s.acceleration = 0;
+      if (c % 9 == 2) s.velocity = 0;
+    } while (!is_admissible_start(s, l));
+    const double target = rng.uniform(-2, 2);
+    JerkProfile fast, search;
+    ASSERT_EQ(plan_to_rest(s, target, l, &fast), ProfileStatus::kOk) << "case " << c;
+    ASSERT_EQ(plan_to_rest_by_search(s, target, l, &search), ProfileStatus::kOk) << "case " << c;
+    const double tf = fast.duration_s(), ts = search.duration_s();
+    const double ratio = std::fabs(tf - ts) / std::max(ts, 1e-9);
+    worst_ratio = std::max(worst_ratio, ratio);
+    const JointState e = fast.end();
+    const double end_err = std::max({std::fabs(e.position - target), std::fabs(e.velocity), std::fabs(e.acceleration)});
+    worst_end = std::max(worst_end, end_err);
+    ASSERT_LE(ratio, 1e-9) << "case " << c << " start " << s.position << " " << s.velocity << " "
+                            << s.acceleration << " target " << target << " limits " << l.max_velocity << " "
+                            << l.max_acceleration << " " << l.max_jerk << ": " << tf << " vs " << ts;
+    ASSERT_LE(end_err, 1e-9) << "case " << c;
+  }
+  std::printf("closed form vs search: max duration diff %.3g relative, max end error %.3g\n", worst_ratio, worst_end);
 }
 
 TEST_F(JerkProfileTest, StepTowardsLandsExactlyAndRespectsLimits) {

@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <cstdio>
+#include <cstdlib>
+struct Ctr{long plans=0,search=0,iters=0,f2=0,cruise=0,stop=0,evals=0; ~Ctr(){std::fprintf(stderr,"plans %ld search %ld f2 %ld cruise %ld stop %ld iters/solve %.2f\n",plans,search,f2,cruise,stop,double(iters)/(plans-search-cruise-stop));}} g_ctr;
 
 namespace fluxvla::postprocess {
 namespace {
@@ -77,6 +80,95 @@ double find_root(double lo, double hi, double flo, double fhi, double scale, F&&
   return x;
 }
 
+
+// ---- Closed-form profile selection (plan_to_rest; the derivation is in the header) ----
+
+// A start state seen in a frame mirrored by the sign `d` (d = +1 or -1), with the two
+// constants of the distance formulas: c = a^2/2 - J v and k = a^3/3 - J v a.
+struct MirroredStart {
+  double v = 0, a = 0, c = 0, k = 0;
+};
+
+MirroredStart mirrored(const JointState& start, double d, double J) {
+  MirroredStart m;
+  m.v = d * start.velocity;
+  m.a = d * start.acceleration;
+  m.c = 0.5 * m.a * m.a - J * m.v;
+  m.k = m.a * (m.a * m.a / 3.0 - J * m.v);
+  return m;
+}
+
+// A distance and its derivative with respect to the chain parameter.
+struct Distance {
+  double x = 0, dx = 0;
+};
+
+// (v, a) -> (w, 0) upwards, parametrised by the unconstrained acceleration peak u = sqrt(J w + c)
+// (u >= max(a, 0)); the peak is cut at A (a hold phase) when u > A. dx is d/du.
+inline Distance first_change(const MirroredStart& m, double u, double A, double J) {
+  const double u2 = u * u, J2 = J * J;
+  if (u <= A) return {(u * (u2 - 2.0 * m.c) + m.k) / J2, u2 / J2 + 2.0 * (u2 - m.c) / J2};
+  const double w = (u2 - m.c) / J;
+  return {((u2 + A * A) * (0.5 * u2 - m.c) / A + m.k) / J2, (w / A + 0.5 * A / J) * 2.0 * u / J};
+}
+
+// (w, 0) -> (0, 0) for w >= 0; dx is d/dw.
+inline Distance second_change(double w, double A, double J) {
+  if (J * w <= A * A) {
+    const double r = std::sqrt(w / J);
+    return {w * r, 1.5 * r};
+  }
+  return {0.5 * w * (w / A + A / J), w / A + 0.5 * A / J};
+}
+
+// Chain segment 1: (v, a) -> (w, 0) -> (0, 0), w = (u^2 - c) / J >= 0; dx is d/du.
+inline Distance peak_then_stop(const MirroredStart& m, double u, double A, double J) {
+  const double w = std::max(0.0, (u * u - m.c) / J);
+  const Distance first = first_change(m, u, A, J);
+  const Distance second = second_change(w, A, J);
+  return {first.x + second.x, first.dx + second.dx * 2.0 * u / J};
+}
+
+// Chain segment 2 (a < 0 < v + a|a|/2J): ramp a up to r in [a, 0], then stop (acceleration down
+// to -q, q = sqrt(r^2 + g), g = J v - a^2/2 = -c, held at -A when q > A, back to 0); dx is d/dr.
+inline Distance relax_then_stop(const MirroredStart& m, double r, double A, double J) {
+  const double g = -m.c, J2 = J * J, r2 = r * r;
+  const double q2 = r2 + g, q = std::sqrt(q2);
+  if (q <= A) return {(m.k + r * (r2 + 2.0 * g) + q2 * q) / J2, (2.0 * g + 3.0 * r * (r + q)) / J2};
+  const double x = A * m.k + r2 * (0.5 * r2 + A * r + 0.5 * A * A + g) + 2.0 * A * g * r + 0.5 * g * (A * A + g);
+  return {x / (J2 * A), (A + r) * (r * (A + 2.0 * r) + 2.0 * g) / (A * J2)};
+}
+
+// Root of f(x) = y on [lo, hi] for f increasing and convex, f(lo) <= y <= f(hi): Newton from the
+// secant point, bracketed (a step leaving the bracket bisects). Returns false without convergence.
+template <class F>
+bool solve_increasing(F&& f, double y, double lo, double hi, double f_lo, double f_hi, double tolerance,
+                      double* root) {
+  double x = f_hi > f_lo ? lo + (hi - lo) * ((y - f_lo) / (f_hi - f_lo)) : 0.5 * (lo + hi);
+  for (int iter = 0; iter < 64; ++iter) {
+    ++g_ctr.iters;
+    const Distance d = f(x);
+    const double residual = d.x - y;
+    if (std::fabs(residual) <= tolerance) {
+      *root = x;
+      return true;
+    }
+    if (residual < 0) {
+      lo = x;
+    } else {
+      hi = x;
+    }
+    double next = x - residual / d.dx;
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (next == x || hi - lo <= 4e-16 * std::fabs(hi)) {
+      *root = next;
+      return std::fabs(f(next).x - y) <= 1e6 * tolerance;
+    }
+    x = next;
+  }
+  return false;
+}
+
 }  // namespace
 
 const char* to_string(ProfileStatus status) {
@@ -114,8 +206,9 @@ bool is_admissible_start(const JointState& s, const KinematicLimits& l, double t
          std::fabs(v_natural) <= l.max_velocity * (1 + tolerance);
 }
 
-ProfileStatus plan_to_rest(const JointState& start, double target, const KinematicLimits& l,
-                           JerkProfile* out) {
+ProfileStatus plan_to_rest_by_search(const JointState& start, double target, const KinematicLimits& l,
+                                     JerkProfile* out) {
+  ++g_ctr.search;
   out->start = start;
   out->num_phases = 0;
   if (!std::isfinite(start.position) || !std::isfinite(start.velocity) ||
@@ -212,6 +305,86 @@ ProfileStatus plan_to_rest(const JointState& start, double target, const Kinemat
   return status;
 }
 
+
+ProfileStatus plan_to_rest(const JointState& start, double target, const KinematicLimits& l, JerkProfile* out) {
+  const double V = l.max_velocity, A = l.max_acceleration, J = l.max_jerk;
+  const double v0 = start.velocity, a0 = start.acceleration;
+  const double v_natural = v0 + a0 * std::fabs(a0) / (2.0 * J);
+  ++g_ctr.plans;
+  // Closed-form selection needs a strictly admissible, finite start; the rest (non-finite input,
+  // starts forcing a violation, or the round-off of a start on a limit) takes the search.
+  if (!(std::fabs(a0) <= A && std::fabs(v0) <= V && std::fabs(v_natural) <= V && std::isfinite(start.position) &&
+        std::isfinite(target))) {
+    return plan_to_rest_by_search(start, target, l, out);
+  }
+  out->start = start;
+  out->num_phases = 0;
+  auto emit = [out](const JerkPhase* phases, int n) {
+    for (int i = 0; i < n; ++i) {
+      if (phases[i].duration_s > 0) out->phases[out->num_phases++] = phases[i];
+    }
+  };
+  JerkPhase phases[4];
+  // The stop: the fastest way to v = a = 0, upwards (in the frame mirrored by s) when v_natural <= 0.
+  const double s = v_natural <= 0 ? 1.0 : -1.0;
+  const MirroredStart stop_frame = mirrored(start, s, J);
+  const double u_stop = std::sqrt(std::max(0.0, stop_frame.c));
+  const double stop_x = first_change(stop_frame, u_stop, A, J).x;  // in the s frame
+  const double delta = (target - start.position) - s * stop_x;
+  if (delta == 0) {++g_ctr.stop;
+    emit(phases, velocity_change(v0, a0, 0.0, A, J, phases));
+    return ProfileStatus::kOk;
+  }
+  // Mirror so that the target lies beyond the stop (D > the stop's distance).
+  const double d = delta > 0 ? 1.0 : -1.0;
+  const double D = d * (target - start.position);
+  const MirroredStart m = d == s ? stop_frame : mirrored(start, d, J);
+  const double D_stop = d * s * stop_x;
+  const double scale = 1.0 + std::fabs(target) + std::fabs(start.position);
+  const double tolerance = 2e-15 * scale;
+  double u_lo = 0, D_lo = D_stop;
+  if (d == s) {
+    u_lo = u_stop;  // segment 1 starts at the stop itself (w = 0)
+  } else if (m.a < 0) {
+    // Segment 2 first: relax the braking acceleration, up to r = 0 where segment 1 starts (w = v_natural).
+    u_lo = 0;
+    D_lo = peak_then_stop(m, 0.0, A, J).x;
+    if (D < D_lo) {
+      ++g_ctr.f2;
+      double r = 0;
+      const auto f = [&](double x) { return relax_then_stop(m, x, A, J); };
+      if (!solve_increasing(f, D, m.a, 0.0, D_stop, D_lo, tolerance, &r)) {
+        return plan_to_rest_by_search(start, target, l, out);
+      }
+      const double r_orig = d * r;
+      phases[0] = {std::fabs(a0 - r_orig) / J, r_orig > a0 ? J : -J};
+      JointState x = integrate(start, phases[0].jerk, phases[0].duration_s);
+      emit(phases, 1);
+      emit(phases, velocity_change(x.velocity, r_orig, 0.0, A, J, phases));
+      return ProfileStatus::kOk;
+    }
+  } else {
+    u_lo = m.a;  // segment 1 starts at the stop (the acceleration ramps to 0 at w = v_natural)
+  }
+  const double u_hi = std::sqrt(J * V + m.c);  // w = V
+  if (!(u_hi >= u_lo)) return plan_to_rest_by_search(start, target, l, out);
+  const double D_hi = peak_then_stop(m, u_hi, A, J).x;
+  double w = V, cruise_s = 0;
+  if (D >= D_hi) {
+    cruise_s = (D - D_hi) / V; ++g_ctr.cruise;
+  } else {
+    double u = 0;
+    const auto f = [&](double x) { return peak_then_stop(m, x, A, J); };
+    if (!solve_increasing(f, D, u_lo, u_hi, D_lo, D_hi, tolerance, &u)) {
+      return plan_to_rest_by_search(start, target, l, out);
+    }
+    w = std::clamp((u * u - m.c) / J, 0.0, V);
+  }
+  emit(phases, velocity_change(v0, a0, d * w, A, J, phases));
+  if (cruise_s > 0) out->phases[out->num_phases++] = {cruise_s, 0.0};
+  emit(phases, velocity_change(d * w, 0.0, 0.0, A, J, phases));
+  return ProfileStatus::kOk;
+}
 }  // namespace fluxvla::postprocess
 
 namespace fluxvla::postprocess {

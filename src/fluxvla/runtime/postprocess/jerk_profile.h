@@ -72,6 +72,13 @@ inline JointState integrate(const JointState& s, double jerk, double t) {
 ProfileStatus plan_to_rest(const JointState& start, double target, const KinematicLimits& limits,
                            JerkProfile* out);
 
+// The same plan by sampling both families over their whole parameter ranges and refining every
+// sign change (no closed-form selection): the reference the tests compare plan_to_rest with, and
+// what plan_to_rest itself runs for the starts its selection does not cover (non-finite,
+// inadmissible, or on a limit up to round-off). Same contract, ~1 us per plan.
+ProfileStatus plan_to_rest_by_search(const JointState& start, double target, const KinematicLimits& limits,
+                                     JerkProfile* out);
+
 // Whether plan_to_rest can honour every limit from `start` (see the header comment).
 bool is_admissible_start(const JointState& start, const KinematicLimits& limits, double tolerance = 1e-9);
 
