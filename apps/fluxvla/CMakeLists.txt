@@ -17,7 +17,7 @@ fluxvla_project_target(fluxvla)
 
 if(FLUXVLA_WITH_TORCH)
   # train / eval / artifact commands; modules.cc registers the libtorch layers.
-  target_sources(fluxvla PRIVATE commands_train.cc)
+  target_sources(fluxvla PRIVATE commands_train.cc commands_infer.cc)
   target_link_libraries(fluxvla PRIVATE fluxvla::eval fluxvla::train fluxvla::models)
   target_compile_definitions(fluxvla PRIVATE FLUXVLA_WITH_TORCH=1)
 endif()

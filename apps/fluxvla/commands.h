@@ -20,5 +20,7 @@ void add_datagen_sim_command(CLI::App* datagen);
 void add_train_command(CLI::App* app);
 void add_eval_command(CLI::App* app);
 void add_artifact_command(CLI::App* app);
+// commands_infer.cc (the local policy needs libtorch)
+void add_infer_command(CLI::App* app);
 
 }  // namespace fluxvla::app

@@ -44,6 +44,7 @@ int main(int argc, char** argv) {
   fluxvla::app::add_train_command(&app);
   fluxvla::app::add_eval_command(&app);
   fluxvla::app::add_artifact_command(&app);
+  fluxvla::app::add_infer_command(&app);
 #endif
 
   try {

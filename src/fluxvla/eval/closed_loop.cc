@@ -7,9 +7,12 @@
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/rng.h"
+#include "fluxvla/core/timing.h"
+#include "fluxvla/data/lerobot/info.h"
 #include "fluxvla/data/pipeline/data_config.h"
 #include "fluxvla/io/video_encoder.h"
 #include "fluxvla/models/tensor_convert.h"
+#include "fluxvla/runtime/chunk_schedule.h"
 
 namespace fluxvla::eval {
 
@@ -50,11 +53,41 @@ ClosedLoopPolicy::ClosedLoopPolicy(const Registry& registry, train::Policy polic
     if (key.rfind(kImagePrefix, 0) != 0)
       throw FormatError(
           fmt::format("artifact {}: camera key '{}' is not observation.images.*", policy_.dir.string(), key));
-    cameras_.push_back(key.substr(kImagePrefix.size()));
+    info_.cameras.push_back(key.substr(kImagePrefix.size()));
   }
+  info_.name = policy_.dir.string();
+  info_.action_horizon = policy_.env.action_horizon;
+  info_.model_action_dim = policy_.env.action_dim;
+  const int64_t robot_dim = stats_dim("action");
+  info_.action_dim = robot_dim > 0 ? robot_dim : policy_.env.action_dim;
+  info_.fps = fps;
+  const models::RtcSupport rtc = policy_.model->rtc_support();
+  info_.rtc = {.prefix = rtc.prefix, .guidance = rtc.guidance, .trained_max_delay = rtc.trained_max_delay};
 }
 
 void ClosedLoopPolicy::reset() { adapter_->reset(); }
+
+std::pair<int, int> ClosedLoopPolicy::camera_size() const {
+  const ConfigValue* data = policy_.config.find("data");
+  const ConfigValue* ds = data ? data->find("dataset") : nullptr;
+  const ConfigValue* root = ds ? ds->find("root") : nullptr;
+  if (root && root->is_string() && !policy_.env.cameras.empty()) {
+    try {
+      const data::lerobot::DatasetInfo info = data::lerobot::DatasetInfo::load(root->as_string());
+      const data::lerobot::FeatureSpec& f = info.feature(policy_.env.cameras.front());
+      if (f.shape.size() == 3) {
+        const int64_t h = f.channels_first ? f.shape[1] : f.shape[0],
+                      w = f.channels_first ? f.shape[2] : f.shape[1];
+        return {static_cast<int>(w), static_cast<int>(h)};
+      }
+    } catch (const Error&) {
+      // moved or deleted since training: the model's input size is used
+    }
+  }
+  if (policy_.env.image_width > 0)
+    return {static_cast<int>(policy_.env.image_width), static_cast<int>(policy_.env.image_height)};
+  return {224, 224};
+}
 
 int64_t ClosedLoopPolicy::stats_dim(const std::string& key) const {
   if (!policy_.stats) return 0;
@@ -64,18 +97,72 @@ int64_t ClosedLoopPolicy::stats_dim(const std::string& key) const {
   return 0;
 }
 
-Array ClosedLoopPolicy::predict_chunk(const Sample& observation, uint64_t noise_seed) {
+namespace {
+
+models::RtcMode model_rtc_mode(runtime::RtcRoute route) {
+  switch (route) {
+    case runtime::RtcRoute::kNone: return models::RtcMode::kNone;
+    case runtime::RtcRoute::kPrefix:
+    case runtime::RtcRoute::kTrainingTime: return models::RtcMode::kPrefix;
+    case runtime::RtcRoute::kGuidanceVjp: return models::RtcMode::kGuidanceVjp;
+    case runtime::RtcRoute::kGuidanceDirect: return models::RtcMode::kGuidanceDirect;
+  }
+  return models::RtcMode::kNone;
+}
+
+models::GuidanceSchedule model_schedule(runtime::RtcSchedule s) {
+  switch (s) {
+    case runtime::RtcSchedule::kExp: return models::GuidanceSchedule::kExp;
+    case runtime::RtcSchedule::kLinear: return models::GuidanceSchedule::kLinear;
+    case runtime::RtcSchedule::kOnes: return models::GuidanceSchedule::kOnes;
+    case runtime::RtcSchedule::kZeros: return models::GuidanceSchedule::kZeros;
+  }
+  return models::GuidanceSchedule::kExp;
+}
+
+}  // namespace
+
+runtime::PolicyOutput ClosedLoopPolicy::predict(const Sample& observation,
+                                                const runtime::PolicyRequest& request) {
+  runtime::PolicyOutput out;
+  Stopwatch sw;
   const Sample input = adapter_->prepare(observation);
   const Sample batch = collator_->collate({input});
+  out.timing.preprocess_s = sw.elapsed_s();
   models::PredictOptions o = predict_;
-  o.noise_seed = noise_seed;
-  torch::NoGradGuard no_grad;
-  const torch::Tensor pred = policy_.model->predict_action(models::batch_from_sample(batch), o);
+  o.noise_seed = request.noise_seed;
+  const runtime::RtcInputs& rtc = request.rtc;
+  if (rtc.route != runtime::RtcRoute::kNone) {
+    if (const std::string why = info_.rtc.refusal(rtc.route); !why.empty())
+      throw InvalidArgument(
+          fmt::format("policy {}: RTC route '{}': {}", info_.name, runtime::to_string(rtc.route), why));
+    if (rtc.prefix.ndim() != 2 || rtc.prefix.dim(0) != info_.action_horizon ||
+        rtc.prefix.dim(1) != info_.model_action_dim)
+      throw InvalidArgument(fmt::format("policy {}: RTC prefix {} is not [H = {}, D_m = {}] (model space)",
+                                        info_.name, rtc.prefix.describe(), info_.action_horizon,
+                                        info_.model_action_dim));
+    o.rtc_mode = model_rtc_mode(rtc.route);
+    o.prefix_actions = models::tensor_from_array(rtc.prefix.to(DType::kFloat32)).unsqueeze(0);
+    o.prefix_length = rtc.prefix_length;
+    o.schedule = model_schedule(rtc.schedule);
+    o.max_guidance_weight = rtc.max_guidance_weight;
+  }
+  sw.restart();
+  torch::Tensor pred;
+  {
+    torch::NoGradGuard no_grad;  // the VJP sampler turns autograd on where it needs it
+    pred = policy_.model->predict_action(models::batch_from_sample(batch), o).detach();
+  }
+  out.timing.model_s = sw.elapsed_s();
   if (pred.dim() != 3 || pred.size(0) != 1) {
     throw Error(fmt::format("policy {} returned actions of shape {} (expected [1, H, D])",
                             policy_.dir.string(), fmt::join(pred.sizes().vec(), ", ")));
   }
-  return adapter_->postprocess(models::array_from_tensor(pred[0].contiguous())).to(DType::kFloat32);
+  sw.restart();
+  out.model_actions = models::array_from_tensor(pred[0].to(torch::kFloat32).contiguous());
+  out.actions = adapter_->postprocess(out.model_actions).to(DType::kFloat32);
+  out.timing.denormalize_s = sw.elapsed_s();
+  return out;
 }
 
 namespace {
@@ -87,13 +174,19 @@ class Episode {
           const RolloutOptions& options)
       : env_(env), policy_(policy), embodiment_(embodiment), spec_(spec), o_(options) {
     horizon_ = o_.horizon > 0 ? o_.horizon : env_.info().horizon;
-    const int64_t h = policy_.action_horizon();
+    const int64_t h = policy_.info().action_horizon;
     execute_ = o_.execute_steps > 0 ? o_.execute_steps : h;
     if (execute_ > h) {
       throw ConfigError(
           fmt::format("execute_steps {} exceeds the policy's action horizon {} (1 <= K <= H)", execute_, h));
     }
     object_dim_ = policy_.stats_dim("observation.privileged.object_poses");
+    if (const std::string why = policy_.info().rtc.refusal(o_.rtc.route); !why.empty())
+      throw ConfigError(fmt::format("eval.rtc.route: '{}' cannot be honoured by policy {}: {}",
+                                    runtime::to_string(o_.rtc.route), policy_.info().name, why));
+    if (o_.inference_delay_steps < 0)
+      throw ConfigError(
+          fmt::format("eval.inference_delay_steps: must be >= 0, got {}", o_.inference_delay_steps));
   }
 
   void setup(const fs::path& video_file) {
@@ -119,45 +212,59 @@ class Episode {
     }
     std::vector<double> noop = o_.noop_action;
     if (noop.empty()) noop.assign(static_cast<size_t>(env_.info().action_dim), 0.0);
-    for (int64_t s = 0; s < o_.settle_steps && !last_.done; ++s) step(noop);
+    for (int64_t s = 0; s < o_.settle_steps && !last_.done; ++s) step(noop, -1);
+    history_.clear();
     settled_steps_ = steps_;
   }
 
   void loop() {
-    std::vector<double> action(static_cast<size_t>(env_.info().action_dim));
+    const int64_t env_dim = env_.info().action_dim;
+    const int64_t policy_dim = embodiment_.action ? embodiment_.action->from_dim() : env_dim;
+    runtime::ScheduleOptions so;
+    so.horizon = policy_.info().action_horizon;
+    so.action_dim = policy_dim;
+    so.period_s = 1.0 / env_.info().control_hz;
+    so.execute_steps = execute_;
+    so.asynchronous = o_.asynchronous;
+    so.rtc = o_.rtc;
+    runtime::ActionChunkSchedule schedule(so);
+    std::vector<double> row(static_cast<size_t>(policy_dim));
+    std::vector<double> action(static_cast<size_t>(env_dim));
     while (!last_.done && steps_ - settled_steps_ < horizon_ && failure_.empty()) {
-      Sample obs;
-      env_.observe(&obs);
-      adapt_observation(&obs);
-      const Array chunk = policy_.predict_chunk(obs, chunk_seed(spec_.seed, chunks_++));
-      if (chunk.numel() == 0) {
-        failure_ = fmt::format("the policy gave up at step {}", steps_);
-        break;
-      }
-      const int64_t d = chunk.dim(1);
-      const int64_t env_dim = env_.info().action_dim;
-      const int64_t policy_dim = embodiment_.action ? embodiment_.action->from_dim() : env_dim;
-      if (d != policy_dim) {
-        throw InvalidArgument(
-            fmt::format("task '{}': the policy's actions have {} values, the environment takes {}",
-                        spec_.task_name, d, policy_dim));
-      }
-      std::vector<double> row(static_cast<size_t>(d));
-      for (int64_t k = 0; k < execute_ && !last_.done && steps_ - settled_steps_ < horizon_; ++k) {
-        for (int64_t j = 0; j < d; ++j) row[static_cast<size_t>(j)] = chunk.at<float>({k, j});
-        if (embodiment_.action) {
-          embodiment_.action->apply(std::span<const double>(row), std::span<double>(action));
-        } else {
-          action = row;
+      const int64_t k = steps_ - settled_steps_;
+      const double t = static_cast<double>(k) * so.period_s;
+      if (pending_ && pending_->ready_step <= k) install(schedule, t);
+      if (!pending_ && schedule.wants_request(t)) {
+        if (!request(schedule, t, policy_dim)) break;
+        if (o_.inference_delay_steps == 0) {
+          install(schedule, t);
+        } else if (!o_.asynchronous) {
+          // The robot holds while the chunk is computed; it then starts at once.
+          for (int64_t i = 0; i < o_.inference_delay_steps && !last_.done &&
+                              steps_ - settled_steps_ < horizon_ && failure_.empty();
+               ++i)
+            hold();
+          install(schedule, static_cast<double>(steps_ - settled_steps_) * so.period_s);
+          continue;
         }
-        for (double v : action) {
-          if (!std::isfinite(v)) failure_ = fmt::format("non-finite action at step {}", steps_);
-        }
-        if (!failure_.empty()) break;
-        step(action);
-        if (!failure_.empty()) break;
       }
+      runtime::CommandRecord rec;
+      if (!schedule.command_at(t, row, &rec)) {
+        hold();
+        continue;
+      }
+      if (embodiment_.action) {
+        embodiment_.action->apply(std::span<const double>(row), std::span<double>(action));
+      } else {
+        action = row;
+      }
+      for (double v : action) {
+        if (!std::isfinite(v)) failure_ = fmt::format("non-finite action at step {}", steps_);
+      }
+      if (!failure_.empty()) break;
+      step(action, rec.chunk);
     }
+    stale_rows_ = schedule.stats().stale_rows;
   }
 
   EpisodeResult finish(const std::string& video_path, double seconds) {
@@ -171,11 +278,99 @@ class Episode {
                 : last_.done        ? "ended by the env"
                                     : "horizon";
     r.state_digest = env_.state_digest();
+    r.holds = holds_;
+    r.stale_rows = stale_rows_;
+    r.boundary_delta = boundary_.mean_delta(), r.boundary_jerk = boundary_.mean_jerk();
+    r.interior_delta = interior_.mean_delta(), r.interior_jerk = interior_.mean_jerk();
     return r;
   }
 
  private:
-  void step(const std::vector<double>& action) {
+  // A prediction in flight (simulated inference delay).
+  struct Pending {
+    runtime::PolicyOutput out;
+    double t_obs = 0;
+    int64_t ready_step = 0;
+  };
+
+  // false: the source gave up or failed (failure_ says why).
+  bool request(runtime::ActionChunkSchedule& schedule, double t, int64_t policy_dim) {
+    Sample obs;
+    env_.observe(&obs);
+    adapt_observation(&obs);
+    runtime::PolicyRequest req;
+    req.noise_seed = chunk_seed(spec_.seed, chunks_++);
+    req.rtc = schedule.rtc_inputs(t);
+    schedule.on_request(t, t);
+    runtime::PolicyOutput out = policy_.predict(obs, req);
+    if (out.actions.numel() == 0) {
+      failure_ = fmt::format("the policy gave up at step {}", steps_);
+      return false;
+    }
+    if (out.actions.dim(1) != policy_dim) {
+      throw InvalidArgument(
+          fmt::format("task '{}': the policy's actions have {} values, the environment takes {}",
+                      spec_.task_name, out.actions.dim(1), policy_dim));
+    }
+    const int64_t k = steps_ - settled_steps_;
+    pending_ = Pending{std::move(out), t, k + o_.inference_delay_steps};
+    return true;
+  }
+
+  // Installs the pending chunk as available at `t_ready` (synchronous: it also starts there).
+  void install(runtime::ActionChunkSchedule& schedule, double t_ready) {
+    Pending p = std::move(*pending_);
+    pending_.reset();
+    const Array& a = p.out.actions;
+    const int64_t h = schedule.options().horizon;
+    if (a.dim(0) < h)
+      throw InvalidArgument(fmt::format("task '{}': the policy returned {} actions, its horizon is {}",
+                                        spec_.task_name, a.dim(0), h));
+    std::vector<double> rows(static_cast<size_t>(h * a.dim(1)));
+    const Array f = a.to(DType::kFloat32);
+    for (int64_t i = 0; i < h * a.dim(1); ++i) rows[static_cast<size_t>(i)] = f.span<float>()[i];
+    const double t_obs = o_.asynchronous ? p.t_obs : t_ready;
+    schedule.install(rows, std::move(p.out.model_actions), t_obs, t_ready);
+  }
+
+  void hold() {
+    env_.hold_action(&last_action_);
+    ++holds_;
+    step(last_action_, -1);
+  }
+
+  // Discontinuity statistics of the executed actions (see EpisodeResult).
+  struct Discontinuity {
+    double delta = 0, jerk = 0;
+    int64_t n_delta = 0, n_jerk = 0;
+    double mean_delta() const { return n_delta > 0 ? delta / static_cast<double>(n_delta) : 0.0; }
+    double mean_jerk() const { return n_jerk > 0 ? jerk / static_cast<double>(n_jerk) : 0.0; }
+  };
+
+  void record_action(const std::vector<double>& action, int64_t chunk) {
+    history_.push_back(action);
+    if (history_.size() > 4) history_.erase(history_.begin());
+    const size_t n = history_.size();
+    if (n >= 2 && chunk >= 0) {
+      Discontinuity& d = chunk != last_chunk_ && last_chunk_ >= 0 ? boundary_ : interior_;
+      double dd = 0, jj = 0;
+      for (size_t j = 0; j < action.size(); ++j) {
+        const double a0 = history_[n - 1][j], a1 = history_[n - 2][j];
+        dd += (a0 - a1) * (a0 - a1);
+        if (n >= 4) {
+          const double third = a0 - 3 * a1 + 3 * history_[n - 3][j] - history_[n - 4][j];
+          jj += third * third;
+        }
+      }
+      d.delta += std::sqrt(dd), ++d.n_delta;
+      if (n >= 4) d.jerk += std::sqrt(jj), ++d.n_jerk;
+    }
+    if (chunk >= 0) last_chunk_ = chunk;
+  }
+
+  void step(const std::vector<double>& action, int64_t chunk) {
+    if (chunk >= 0) last_action_ = action;
+    record_action(action, chunk);
     try {
       last_ = env_.step(action);
     } catch (const EnvStepError& e) {
@@ -209,6 +404,11 @@ class Episode {
   const EpisodeSpec& spec_;
   const RolloutOptions& o_;
   int64_t horizon_ = 0, execute_ = 0, object_dim_ = 0, chunks_ = 0, steps_ = 0, settled_steps_ = 0;
+  int64_t holds_ = 0, stale_rows_ = 0, last_chunk_ = -1;
+  std::optional<Pending> pending_;
+  std::vector<double> last_action_;
+  std::vector<std::vector<double>> history_;
+  Discontinuity boundary_, interior_;
   EvalStep last_;
   std::string failure_;
   std::string camera_;

@@ -1,13 +1,20 @@
 // Closed-loop rollouts of an artifact policy in a simulated environment (issue 15 "Rollout").
 //
-// ClosedLoopPolicy: the inference path of an exported artifact for one control loop: the online
-// adapter (the training windows and transforms, statistics from the artifact), the collator, the
-// model, and the inverse transforms. predict_chunk(observation) returns the next H actions in
-// robot space (denormalized, delta actions undone, padding cut): float32 [H, D].
+// ClosedLoopPolicy: the local runtime::Policy (runtime/policy.h) of an exported artifact for one
+// control loop: the online adapter (the training windows and transforms, statistics from the
+// artifact), the collator, the model, and the inverse transforms. predict(observation, request)
+// returns the next H actions in robot space (denormalized, delta actions undone, padding cut):
+// float32 [H, D], and the model-space chunk [H, D_m] the runtime keeps as RTC context; the RTC
+// route of the request maps to the model's RtcMode (prefix and training_time -> kPrefix).
 //
-// run_episode(): reset(seed) -> settle_steps no-op actions -> repeat {predict H, execute the
-// first K} until success (checked after every step), the env ending the episode, the horizon,
-// or a non-finite action, on any EvalEnv (the simulator or the environment bridge). The
+// run_episode(): reset(seed) -> settle_steps no-op actions -> the control loop in lock-step
+// with the env, scheduled by the runtime's ActionChunkSchedule: by default {predict H, execute
+// the first K} (synchronous, no delay); with RolloutOptions::inference_delay_steps d > 0 the
+// prediction takes d control steps of simulated time (synchronous: the robot holds meanwhile;
+// asynchronous: the previous chunk keeps executing and the first d rows of the new one are
+// stale), with the RTC route of RolloutOptions::rtc; until success (checked after every step),
+// the env ending the episode, the horizon, or a non-finite action, on any EvalEnv (the simulator
+// or the environment bridge). The
 // adapter's history is cleared at the episode start, and each chunk's sampling noise is seeded
 // from the episode seed and the chunk number, so an episode is a function of (policy, task,
 // seed, options) alone: bit-identical on one build whatever process or worker runs it.
@@ -29,6 +36,8 @@
 #include "fluxvla/eval/episode_results.h"
 #include "fluxvla/eval/eval_env.h"
 #include "fluxvla/models/vla.h"
+#include "fluxvla/runtime/policy.h"
+#include "fluxvla/runtime/rtc.h"
 #include "fluxvla/train/artifact.h"
 
 namespace fluxvla::eval {
@@ -41,16 +50,9 @@ struct EmbodimentMapping {
 
 // What acts in an episode: an artifact's policy (ClosedLoopPolicy) or a built-in task's scripted
 // expert acting on a mirror of the env's physics (MirroredExpert, mirrored_expert.h).
-class ActionSource {
+// predict(): an empty PolicyOutput::actions means the source gave up (the episode fails).
+class ActionSource : public runtime::Policy {
  public:
-  virtual ~ActionSource() = default;
-  virtual void reset() = 0;  // a new episode
-  // The next actions in robot space, float32 [H, D]; an empty array: the source gave up (the
-  // episode fails).
-  virtual Array predict_chunk(const Sample& observation, uint64_t noise_seed) = 0;
-  virtual int64_t action_horizon() const = 0;
-  // Cameras it reads (observation names).
-  virtual const std::vector<std::string>& cameras() const = 0;
   // Dimension of a raw feature in its normalization statistics (0 when absent or none).
   virtual int64_t stats_dim(const std::string& key) const = 0;
 };
@@ -62,29 +64,34 @@ class ClosedLoopPolicy final : public ActionSource {
   ClosedLoopPolicy(const Registry& registry, train::Policy policy, double fps,
                    models::PredictOptions predict = {});
 
+  const runtime::PolicyInfo& info() const override { return info_; }
   void reset() override;  // a new episode: history cleared
-  // `observation`: one time step (cameras, state, task, ...); `noise_seed`: this chunk's seed.
-  Array predict_chunk(const Sample& observation, uint64_t noise_seed) override;
+  // `observation`: one time step (cameras, state, task, ...). InvalidArgument when the request's
+  // RTC prefix does not have the model's [H, D_m] layout.
+  runtime::PolicyOutput predict(const Sample& observation, const runtime::PolicyRequest& request) override;
 
   const train::Policy& policy() const { return policy_; }
-  // Cameras the policy reads (observation names: "agentview", "wrist").
-  const std::vector<std::string>& cameras() const override { return cameras_; }
+  // [width, height] cameras should render at: the training dataset's frames (when its
+  // meta/info.json is still readable), else the model's input size, else 224 x 224.
+  std::pair<int, int> camera_size() const;
   int64_t stats_dim(const std::string& key) const override;
-  int64_t action_horizon() const override { return policy_.env.action_horizon; }
 
  private:
   train::Policy policy_;
   std::unique_ptr<data::OnlineAdapter> adapter_;
   std::shared_ptr<const data::Collator> collator_;
   models::PredictOptions predict_;
-  std::vector<std::string> cameras_;
+  runtime::PolicyInfo info_;
 };
 
 struct RolloutOptions {
-  int64_t execute_steps = 0;        // K in [1, H]; 0: the whole chunk (H)
-  int64_t settle_steps = 0;         // no-op steps after reset, before the policy acts
-  std::vector<double> noop_action;  // the settle action (empty: zeros)
-  int64_t horizon = 0;              // control steps before failure; 0: the task's
+  int64_t execute_steps = 0;          // K in [1, H]; 0: the whole chunk (H)
+  int64_t inference_delay_steps = 0;  // d: simulated inference latency in control steps (>= 0)
+  bool asynchronous = false;          // with d > 0: keep executing the previous chunk meanwhile
+  runtime::RtcOptions rtc;            // the RTC context of each request
+  int64_t settle_steps = 0;           // no-op steps after reset, before the policy acts
+  std::vector<double> noop_action;    // the settle action (empty: zeros)
+  int64_t horizon = 0;                // control steps before failure; 0: the task's
   std::string video_camera;  // camera of recorded rollouts ("": the task's first), at the env's image size
 };
 

@@ -23,6 +23,12 @@ void ClosedLoopOptions::validate() const {
   if (first_trial < 0) throw ConfigError("first_trial: must be >= 0");
   if (execute_steps < 0) throw ConfigError("execute_steps: must be >= 0 (0: the whole chunk)");
   if (settle_steps < 0) throw ConfigError("settle_steps: must be >= 0");
+  if (inference_delay_steps < 0) throw ConfigError("inference_delay_steps: must be >= 0");
+  try {
+    rtc.validate();
+  } catch (const ConfigError& e) {
+    throw ConfigError(fmt::format("rtc.{}", e.what()));
+  }
   if (horizon < 0) throw ConfigError("horizon: must be >= 0 (0: the task's)");
   if (workers < 1) throw ConfigError(fmt::format("workers: must be >= 1 (got {})", workers));
   if (shard_by != "episode" && shard_by != "task")
@@ -39,22 +45,11 @@ void ClosedLoopOptions::validate() const {
 
 namespace {
 
-// Camera frame size of the training dataset (its meta/info.json), if it is still readable.
-std::optional<std::pair<int, int>> training_image_size(const train::Policy& policy) {
-  const ConfigValue* data = policy.config.find("data");
-  const ConfigValue* ds = data ? data->find("dataset") : nullptr;
-  const ConfigValue* root = ds ? ds->find("root") : nullptr;
-  if (!root || !root->is_string() || policy.env.cameras.empty()) return std::nullopt;
-  try {
-    const data::lerobot::DatasetInfo info = data::lerobot::DatasetInfo::load(root->as_string());
-    const data::lerobot::FeatureSpec& f = info.feature(policy.env.cameras.front());
-    if (f.shape.size() != 3) return std::nullopt;
-    const int64_t h = f.channels_first ? f.shape[1] : f.shape[0],
-                  w = f.channels_first ? f.shape[2] : f.shape[1];
-    return std::pair{static_cast<int>(w), static_cast<int>(h)};
-  } catch (const Error&) {
-    return std::nullopt;  // moved or deleted since training: the model's input size is used
-  }
+ojson rtc_json(const runtime::RtcOptions& r) {
+  return {{"route", runtime::to_string(r.route)},
+          {"schedule", runtime::to_string(r.schedule)},
+          {"max_guidance_weight", r.max_guidance_weight},
+          {"prefix_steps", r.prefix_steps}};
 }
 
 std::vector<EpisodeSpec> remaining(const std::vector<EpisodeSpec>& plan,
@@ -86,6 +81,20 @@ std::string crash_message(const EvalContext& ctx, const std::vector<WorkerFailur
 
 }  // namespace
 
+// An RTC route the policy cannot honour fails here, before any worker starts (the workers
+// check it again per episode).
+void ClosedLoopEvaluator::check_rtc(const Registry& registry, const EvalContext& ctx) const {
+  if (common_.rtc.route == runtime::RtcRoute::kNone) return;
+  if (!common_.expert.empty())
+    throw ConfigError(
+        fmt::format("eval.rtc.route: '{}' needs a chunking policy; eval.expert acts one step at a time",
+                    runtime::to_string(common_.rtc.route)));
+  const ClosedLoopPolicy p(registry, ctx.load_policy(), tasks_[0].control_hz);
+  if (const std::string why = p.info().rtc.refusal(common_.rtc.route); !why.empty())
+    throw ConfigError(fmt::format("eval.rtc.route: '{}' cannot be honoured by policy {}: {}",
+                                  runtime::to_string(common_.rtc.route), p.info().name, why));
+}
+
 ojson ClosedLoopEvaluator::evaluate(const Registry& registry, const EvalContext& ctx) {
   const auto start = std::chrono::steady_clock::now();
   tasks_ = resolve_tasks(registry, ctx);
@@ -96,6 +105,7 @@ ojson ClosedLoopEvaluator::evaluate(const Registry& registry, const EvalContext&
                       t.control_hz, tasks_[0].name, tasks_[0].control_hz));
     }
   }
+  check_rtc(registry, ctx);
   const std::vector<EpisodeSpec> plan = make_plan(ctx);
   std::vector<EpisodeResult> done = prepare_output(ctx, plan);
   const std::vector<EpisodeSpec> pending = remaining(plan, done);
@@ -161,6 +171,9 @@ ojson ClosedLoopEvaluator::plan_json(const EvalContext& ctx, const std::vector<E
           {"artifact_files", artifact},
           {"tasks", tasks},
           {"execute_steps", common_.execute_steps},
+          {"inference_delay_steps", common_.inference_delay_steps},
+          {"asynchronous", common_.asynchronous},
+          {"rtc", rtc_json(common_.rtc)},
           {"settle_steps", common_.settle_steps},
           {"noop_action", common_.noop_action},
           {"horizon", common_.horizon},
@@ -226,6 +239,9 @@ EpisodeFn ClosedLoopEvaluator::make_worker(const Registry& registry, const EvalC
   std::pair<int, int> size{224, 224};
   RolloutOptions ro;
   ro.execute_steps = common_.execute_steps;
+  ro.inference_delay_steps = common_.inference_delay_steps;
+  ro.asynchronous = common_.asynchronous;
+  ro.rtc = common_.rtc;
   if (!common_.expert.empty()) {
     fs::path file;
     try {
@@ -242,13 +258,9 @@ EpisodeFn ClosedLoopEvaluator::make_worker(const Registry& registry, const EvalC
     models::PredictOptions predict;
     predict.denoising_steps = common_.denoising_steps;
     auto p = std::make_shared<ClosedLoopPolicy>(registry, ctx.load_policy(), tasks_[0].control_hz, predict);
-    if (common_.image_size) {
-      size = {static_cast<int>((*common_.image_size)[0]), static_cast<int>((*common_.image_size)[1])};
-    } else if (auto s = training_image_size(p->policy())) {
-      size = *s;
-    } else if (p->policy().env.image_width > 0) {
-      size = {static_cast<int>(p->policy().env.image_width), static_cast<int>(p->policy().env.image_height)};
-    }
+    size = common_.image_size ? std::pair{static_cast<int>((*common_.image_size)[0]),
+                                          static_cast<int>((*common_.image_size)[1])}
+                              : p->camera_size();
     policy = p;
   }
   auto embodiment = std::make_shared<EmbodimentMapping>(build_embodiment());
@@ -257,7 +269,7 @@ EpisodeFn ClosedLoopEvaluator::make_worker(const Registry& registry, const EvalC
   ro.noop_action = common_.noop_action, ro.horizon = common_.horizon, ro.video_camera = common_.video_camera;
   return [this, policy, embodiment, envs, size, ro, worker, ctx](const EpisodeSpec& spec) {
     auto& env = (*envs)[spec.task];
-    if (!env) env = make_env(spec.task, policy->cameras(), size, worker, ctx);
+    if (!env) env = make_env(spec.task, policy->info().cameras, size, worker, ctx);
     const std::string video =
         spec.video ? fmt::format("videos/{}/trial_{:03d}.mp4", spec.task_name, spec.trial) : std::string();
     return run_episode(*env, *policy, *embodiment, spec, ro, ctx.out_dir, video);
@@ -294,6 +306,9 @@ ojson ClosedLoopEvaluator::header(const EvalContext& ctx) const {
           {"trials_per_task", common_.trials},
           {"first_seed", sim::kEvalSeedBase + static_cast<uint64_t>(common_.first_trial)},
           {"execute_steps", common_.execute_steps},
+          {"inference_delay_steps", common_.inference_delay_steps},
+          {"asynchronous", common_.asynchronous},
+          {"rtc", rtc_json(common_.rtc)},
           {"settle_steps", common_.settle_steps},
           {"horizon", common_.horizon},
           {"shard_by", common_.shard_by}};

@@ -29,6 +29,9 @@ struct ClosedLoopOptions {
   int64_t trials = 10;
   int64_t first_trial = 0;
   int64_t execute_steps = 0;
+  int64_t inference_delay_steps = 0;
+  bool asynchronous = false;
+  runtime::RtcOptions rtc;
   int64_t settle_steps = 0;
   std::vector<double> noop_action;
   int64_t horizon = 0;
@@ -51,6 +54,15 @@ struct ClosedLoopOptions {
             "First evaluation state (configs/sim/eval_states/ pins the built-in ones).");
     v.field("execute_steps", &execute_steps,
             "K: actions executed from each predicted chunk of H (1 <= K <= H; 0: all H).");
+    v.field(
+        "inference_delay_steps", &inference_delay_steps,
+        "d: simulated inference latency in control steps (>= 0; the env advances d steps per prediction).");
+    v.field(
+        "asynchronous", &asynchronous,
+        "With d > 0: keep executing the previous chunk while predicting (its first d rows are then stale); "
+        "false: hold while predicting. execute_steps is then the request interval.");
+    v.field("rtc", &rtc,
+            "Real-Time Chunking of each request (runtime.rtc; a route the policy refuses is an error).");
     v.field("settle_steps", &settle_steps,
             "No-op steps after reset before the policy acts (not counted in the horizon).");
     v.field("noop_action", &noop_action, "The settle action (empty: zeros).");
@@ -106,6 +118,7 @@ class ClosedLoopEvaluator : public Evaluator {
 
  private:
   std::vector<EpisodeSpec> make_plan(const EvalContext& ctx) const;
+  void check_rtc(const Registry& registry, const EvalContext& ctx) const;
   nlohmann::ordered_json plan_json(const EvalContext& ctx, const std::vector<EpisodeSpec>& plan) const;
   std::vector<EpisodeResult> prepare_output(const EvalContext& ctx,
                                             const std::vector<EpisodeSpec>& plan) const;

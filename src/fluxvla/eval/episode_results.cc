@@ -27,6 +27,12 @@ ojson EpisodeResult::to_json() const {
           {"reward", reward},
           {"duration_s", duration_s},
           {"chunks", chunks},
+          {"holds", holds},
+          {"stale_rows", stale_rows},
+          {"boundary_delta", boundary_delta},
+          {"interior_delta", interior_delta},
+          {"boundary_jerk", boundary_jerk},
+          {"interior_jerk", interior_jerk},
           {"failure", failure},
           {"instruction", instruction},
           {"video", video},
@@ -47,6 +53,12 @@ EpisodeResult EpisodeResult::from_json(const nlohmann::json& j, const std::strin
     r.reward = j.at("reward").get<double>();
     r.duration_s = j.value("duration_s", 0.0);
     r.chunks = j.value("chunks", int64_t{0});
+    r.holds = j.value("holds", int64_t{0});
+    r.stale_rows = j.value("stale_rows", int64_t{0});
+    r.boundary_delta = j.value("boundary_delta", 0.0);
+    r.interior_delta = j.value("interior_delta", 0.0);
+    r.boundary_jerk = j.value("boundary_jerk", 0.0);
+    r.interior_jerk = j.value("interior_jerk", 0.0);
     r.failure = j.value("failure", std::string());
     r.instruction = j.value("instruction", std::string());
     r.video = j.value("video", std::string());
@@ -60,8 +72,9 @@ EpisodeResult EpisodeResult::from_json(const nlohmann::json& j, const std::strin
 
 bool EpisodeResult::same_outcome(const EpisodeResult& o) const {
   return index == o.index && task == o.task && trial == o.trial && seed == o.seed && steps == o.steps &&
-         success == o.success && reward == o.reward && chunks == o.chunks && failure == o.failure &&
-         instruction == o.instruction && state_digest == o.state_digest;
+         success == o.success && reward == o.reward && chunks == o.chunks && holds == o.holds &&
+         stale_rows == o.stale_rows && failure == o.failure && instruction == o.instruction &&
+         state_digest == o.state_digest;
 }
 
 std::pair<double, double> wilson_interval(int64_t successes, int64_t n, double z) {
@@ -105,19 +118,32 @@ std::vector<EpisodeResult> read_episode_results(const fs::path& path) {
 namespace {
 
 struct Tally {
-  int64_t n = 0, successes = 0, steps = 0;
-  double reward = 0;
+  int64_t n = 0, successes = 0, steps = 0, success_steps = 0, holds = 0;
+  double reward = 0, boundary_delta = 0, interior_delta = 0, boundary_jerk = 0, interior_jerk = 0;
   void add(const EpisodeResult& r) {
     ++n, successes += r.success ? 1 : 0, steps += r.steps, reward += r.reward;
+    success_steps += r.success ? r.steps : 0;
+    holds += r.holds;
+    boundary_delta += r.boundary_delta, interior_delta += r.interior_delta;
+    boundary_jerk += r.boundary_jerk, interior_jerk += r.interior_jerk;
   }
   ojson to_json() const {
     const auto [lo, hi] = wilson_interval(successes, n);
+    const auto mean = [&](double sum, int64_t count) {
+      return count > 0 ? sum / static_cast<double>(count) : 0.0;
+    };
     return {{"episodes", n},
             {"successes", successes},
-            {"success_rate", n > 0 ? static_cast<double>(successes) / static_cast<double>(n) : 0.0},
+            {"success_rate", mean(static_cast<double>(successes), n)},
             {"wilson95", {lo, hi}},
-            {"mean_steps", n > 0 ? static_cast<double>(steps) / static_cast<double>(n) : 0.0},
-            {"mean_reward", n > 0 ? reward / static_cast<double>(n) : 0.0}};
+            {"mean_steps", mean(static_cast<double>(steps), n)},
+            {"mean_steps_to_success", mean(static_cast<double>(success_steps), successes)},
+            {"mean_reward", mean(reward, n)},
+            {"mean_holds", mean(static_cast<double>(holds), n)},
+            {"boundary_delta", mean(boundary_delta, n)},
+            {"interior_delta", mean(interior_delta, n)},
+            {"boundary_jerk", mean(boundary_jerk, n)},
+            {"interior_jerk", mean(interior_jerk, n)}};
   }
 };
 

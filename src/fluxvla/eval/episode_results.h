@@ -42,7 +42,14 @@ struct EpisodeResult {
   bool success = false;
   double reward = 0;  // final staged reward (1 = every goal predicate holds)
   double duration_s = 0;
-  int64_t chunks = 0;   // policy calls
+  int64_t chunks = 0;  // policy calls
+  // Control-loop quality (runtime schedule): ticks without a fresh command (held), rows dropped
+  // as stale, and the action discontinuity: the mean L2 norm of a_k - a_(k-1) and of the third
+  // difference a_k - 3 a_(k-1) + 3 a_(k-2) - a_(k-3) (jerk, per step^3), at chunk boundaries
+  // (the first action of each new chunk) and inside chunks (0 when there were none).
+  int64_t holds = 0;
+  int64_t stale_rows = 0;
+  double boundary_delta = 0, interior_delta = 0, boundary_jerk = 0, interior_jerk = 0;
   std::string failure;  // "" on success; "horizon" or the reason
   std::string instruction;
   std::string video;         // path relative to the output folder, "" when not recorded

@@ -40,4 +40,18 @@ std::string SimEvalEnv::state_digest() const {
   return h.hex();
 }
 
+void EvalEnv::hold_action(std::vector<double>* last) {
+  if (last->empty()) last->assign(static_cast<size_t>(info().action_dim), 0.0);
+}
+
+void SimEvalEnv::hold_action(std::vector<double>* last) {
+  if (last->empty() && env_->info().action_space == sim::ActionSpace::kJointPosition) {
+    Sample obs;
+    env_->observe(&obs);
+    sim::hold_action(env_->info(), &obs.array("observation.state"), last);
+    return;
+  }
+  sim::hold_action(env_->info(), nullptr, last);
+}
+
 }  // namespace fluxvla::eval

@@ -59,6 +59,9 @@ class EvalEnv {
   virtual void frame(const std::string& camera, Array* rgb) = 0;
   virtual std::string instruction() const = 0;
   virtual std::string state_digest() const = 0;
+  // The action that holds the robot still given the last executed one (empty before the
+  // first): default, the last action (zeros before the first).
+  virtual void hold_action(std::vector<double>* last);
 };
 
 // FNV-1a 64 over raw bytes, as 16 hex digits (state digests).
@@ -83,6 +86,7 @@ class SimEvalEnv final : public EvalEnv {
   void frame(const std::string& camera, Array* rgb) override;
   std::string instruction() const override;
   std::string state_digest() const override;
+  void hold_action(std::vector<double>* last) override;  // sim::hold_action
 
  private:
   std::unique_ptr<sim::Env> env_;

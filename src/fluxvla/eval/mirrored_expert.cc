@@ -7,7 +7,12 @@
 namespace fluxvla::eval {
 
 MirroredExpert::MirroredExpert(std::shared_ptr<const sim::Task> task, std::unique_ptr<sim::Env> mirror)
-    : task_(std::move(task)), mirror_(std::move(mirror)) {}
+    : task_(std::move(task)), mirror_(std::move(mirror)) {
+  info_.name = fmt::format("expert:{}", task_->info().name);
+  info_.action_horizon = 1;
+  info_.action_dim = mirror_->info().action_dim;
+  info_.fps = mirror_->info().control_hz;
+}
 
 void MirroredExpert::reset() {
   mirror_->reset(0);  // counters and instruction; the state comes from the env at each step
@@ -15,7 +20,7 @@ void MirroredExpert::reset() {
   steps_ = 0;
 }
 
-Array MirroredExpert::predict_chunk(const Sample& observation, uint64_t) {
+runtime::PolicyOutput MirroredExpert::predict(const Sample& observation, const runtime::PolicyRequest&) {
   for (const char* key : {"observation.privileged.qpos", "observation.privileged.qvel"}) {
     if (!observation.contains(key)) {
       throw ConfigError(
@@ -28,10 +33,12 @@ Array MirroredExpert::predict_chunk(const Sample& observation, uint64_t) {
   const Array qvel = observation.array("observation.privileged.qvel").to(DType::kFloat64);
   mirror_->mirror_physics(qpos.span<double>(), qvel.span<double>(), steps_);
   std::vector<double> action(static_cast<size_t>(mirror_->info().action_dim));
-  if (!expert_->act(*mirror_, action.data())) return Array();
+  runtime::PolicyOutput out;
+  if (!expert_->act(*mirror_, action.data())) return out;
   ++steps_;
   std::vector<float> row(action.begin(), action.end());
-  return Array::from_vector(row, {1, static_cast<int64_t>(row.size())});
+  out.actions = Array::from_vector(row, {1, static_cast<int64_t>(row.size())});
+  return out;
 }
 
 }  // namespace fluxvla::eval

@@ -19,17 +19,17 @@ namespace fluxvla::eval {
 class MirroredExpert final : public ActionSource {
  public:
   MirroredExpert(std::shared_ptr<const sim::Task> task, std::unique_ptr<sim::Env> mirror);
+  const runtime::PolicyInfo& info() const override { return info_; }
   void reset() override;
-  Array predict_chunk(const Sample& observation, uint64_t noise_seed) override;
-  int64_t action_horizon() const override { return 1; }
-  const std::vector<std::string>& cameras() const override { return cameras_; }
+  // One action (H = 1) from the expert acting on the mirrored state; RTC is not used.
+  runtime::PolicyOutput predict(const Sample& observation, const runtime::PolicyRequest& request) override;
   int64_t stats_dim(const std::string&) const override { return 0; }
 
  private:
   std::shared_ptr<const sim::Task> task_;
   std::unique_ptr<sim::Env> mirror_;
   std::unique_ptr<sim::Expert> expert_;
-  std::vector<std::string> cameras_;
+  runtime::PolicyInfo info_;
   int64_t steps_ = 0;
 };
 

@@ -104,17 +104,7 @@ class SimEvaluator final : public ClosedLoopEvaluator {
     const sim::Task& task = *tasks_.at(static_cast<size_t>(index));
     sim::EnvOptions eo;
     eo.image_width = size.first, eo.image_height = size.second;
-    std::vector<std::string> cameras, offered;
-    for (const std::string& c : task.info().cameras) offered.push_back(sim::observation_camera_name(c));
-    for (const std::string& want : policy_cameras) {
-      const auto it = std::find(offered.begin(), offered.end(), want);
-      if (it == offered.end()) {
-        throw ConfigError(fmt::format("task '{}' has no camera '{}' that the policy reads (it has: {})",
-                                      task.info().name, want, join(offered)));
-      }
-      cameras.push_back(task.info().cameras[static_cast<size_t>(it - offered.begin())]);
-    }
-    eo.cameras = cameras;
+    eo.cameras = sim::resolve_cameras(task.info(), policy_cameras);
     return std::make_unique<SimEvalEnv>(task.make_env(eo));
   }
 

@@ -87,6 +87,14 @@ struct PredictOptions {
   void validate(std::string_view model) const;
 };
 
+// What predict_action honours of PredictOptions' RTC fields (the runtime refuses a route a
+// policy cannot honour at construction instead of having it silently dropped).
+struct RtcSupport {
+  bool prefix = false;            // RtcMode::kPrefix
+  bool guidance = false;          // kGuidanceDirect and kGuidanceVjp
+  int64_t trained_max_delay = 0;  // training-time RTC: delays drawn in [0, D) (0: trained without)
+};
+
 struct ForwardOutput {
   torch::Tensor loss;
   std::vector<std::pair<std::string, double>> metrics;
@@ -125,6 +133,8 @@ class VLA : public torch::nn::Module {
 
   virtual ForwardOutput forward(const Batch& batch) = 0;
   virtual torch::Tensor predict_action(const Batch& batch, const PredictOptions& options) = 0;
+  // Default: no RTC (MlpPolicy).
+  virtual RtcSupport rtc_support() const { return {}; }
 
   // Trainable parameters in two groups: decayed (weights of linear / conv layers) and not
   // decayed (1-D parameters: norm weights, biases; and embeddings). Families may override.

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "fluxvla/core/error.h"
 
@@ -139,6 +140,36 @@ void Env::render(const std::string& camera, Array* rgb) {
   }
   const int id = require_id(model_.get(), mjOBJ_CAMERA, camera, fmt::format("task '{}'", info_.name));
   renderer_->render(data_.get(), id, rgb);
+}
+
+std::vector<std::string> resolve_cameras(const TaskInfo& info,
+                                         const std::vector<std::string>& observation_names) {
+  std::vector<std::string> cameras, offered;
+  for (const std::string& c : info.cameras) offered.push_back(observation_camera_name(c));
+  for (const std::string& want : observation_names) {
+    const auto it = std::find(offered.begin(), offered.end(), want);
+    if (it == offered.end()) {
+      throw ConfigError(fmt::format("task '{}' has no camera '{}' that the policy reads (it has: {})",
+                                    info.name, want, fmt::join(offered, ", ")));
+    }
+    cameras.push_back(info.cameras[static_cast<size_t>(it - offered.begin())]);
+  }
+  return cameras;
+}
+
+void hold_action(const TaskInfo& info, const Array* state, std::vector<double>* action) {
+  if (info.action_space == ActionSpace::kDeltaEef) {
+    const double gripper = action->empty() ? -1.0 : action->back();
+    action->assign(static_cast<size_t>(info.action_dim), 0.0);
+    action->back() = gripper;
+    return;
+  }
+  if (!action->empty()) return;
+  action->assign(static_cast<size_t>(info.action_dim), 0.0);
+  if (state != nullptr && state->numel() == info.action_dim) {
+    for (int64_t i = 0; i < state->numel(); ++i)
+      (*action)[static_cast<size_t>(i)] = state->value_as_double(i);
+  }
 }
 
 }  // namespace fluxvla::sim

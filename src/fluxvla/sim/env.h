@@ -168,6 +168,17 @@ class Env {
   bool succeeded_ = false;
 };
 
+// The task's camera names (as its info lists them) for observation camera names a policy reads
+// ("wrist" -> "robot/wrist"). ConfigError naming the task and the cameras it has otherwise.
+std::vector<std::string> resolve_cameras(const TaskInfo& info,
+                                         const std::vector<std::string>& observation_names);
+
+// The action that holds the robot still (runtime holds, underruns, synchronous inference):
+// delta-EEF: zero motion with the gripper of `action` as it was (open when `action` is empty);
+// joint position: `action` unchanged, or when empty the state (`state`, when it has the action's
+// size) or zeros.
+void hold_action(const TaskInfo& info, const Array* state, std::vector<double>* action);
+
 class Task {
  public:
   static constexpr std::string_view kRegistryCategory = "Task";

@@ -20,17 +20,20 @@ constexpr const char* kState = "observation.state";
 }  // namespace
 
 void SimOperatorOptions::validate() const {
-  for (const auto& [name, value] :
-       {std::pair{"state_latency_s", state_latency_s}, {"camera_latency_s", camera_latency_s}, {"jitter_s", jitter_s},
-        {"min_command_interval_s", min_command_interval_s}, {"sync_tolerance_s", sync_tolerance_s},
-        {"max_age_s", max_age_s}}) {
+  for (const auto& [name, value] : {std::pair{"state_latency_s", state_latency_s},
+                                    {"camera_latency_s", camera_latency_s},
+                                    {"jitter_s", jitter_s},
+                                    {"min_command_interval_s", min_command_interval_s},
+                                    {"sync_tolerance_s", sync_tolerance_s},
+                                    {"max_age_s", max_age_s}}) {
     if (!(value >= 0) || !std::isfinite(value))
       throw ConfigError(fmt::format("{}: must be a finite value >= 0, got {}", name, value));
   }
   if (!(camera_dropout >= 0 && camera_dropout <= 1))
     throw ConfigError(fmt::format("camera_dropout: must be in [0, 1], got {}", camera_dropout));
   if (dropout_from_s >= 0 && !(dropout_to_s > dropout_from_s))
-    throw ConfigError(fmt::format("dropout_to_s: {} must exceed dropout_from_s {}", dropout_to_s, dropout_from_s));
+    throw ConfigError(
+        fmt::format("dropout_to_s: {} must exceed dropout_from_s {}", dropout_to_s, dropout_from_s));
 }
 
 SimOperator::SimOperator(std::shared_ptr<const Task> task, EnvOptions env_options, SimOperatorOptions options)
@@ -134,23 +137,6 @@ void SimOperator::begin_episode(uint64_t seed) {
   cv_.wait(lock, [&] { return !reset_requested_ || stopping_ || !error_.empty(); });
 }
 
-void SimOperator::hold_action(const Sample& obs, std::vector<double>* action) const {
-  const TaskInfo& ti = task_->info();
-  if (ti.action_space == ActionSpace::kDeltaEef) {
-    // Zero motion, gripper as last commanded (or open before any command).
-    const double gripper = action->empty() ? -1.0 : action->back();
-    action->assign(static_cast<size_t>(ti.action_dim), 0.0);
-    action->back() = gripper;
-    return;
-  }
-  if (!action->empty()) return;  // joint position: the last command
-  const Array& state = obs.array(kState);
-  action->assign(static_cast<size_t>(ti.action_dim), 0.0);
-  if (state.numel() == ti.action_dim) {
-    for (int64_t i = 0; i < state.numel(); ++i) (*action)[static_cast<size_t>(i)] = state.value_as_double(i);
-  }
-}
-
 void SimOperator::publish(const Sample& obs, double stamp, double now_rel) {
   const bool silent = o_.dropout_from_s >= 0 && now_rel >= o_.dropout_from_s && now_rel < o_.dropout_to_s;
   if (silent) return;
@@ -199,7 +185,7 @@ void SimOperator::thread_main(uint64_t seed) {
           last = command;
           ++applied_;
         } else {
-          hold_action(obs, &last);
+          hold_action(task_->info(), &obs.array(kState), &last);
           ++held_;
         }
         const StepResult r = env->step(last);

@@ -4,8 +4,8 @@
 // publishes the resulting observation stamped t_(k+1) (the end of that period), each stream
 // visible only after its configured latency (+ uniform jitter); camera frames may drop out at
 // random, and a dropout window silences every stream (sensor-loss tests).
-// Hold: delta-EEF tasks get zero motion with the last gripper command; joint-position tasks
-// repeat the last command (before the first: the state when it has the action's size).
+// Hold: sim::hold_action (env.h): zero motion with the last gripper command for delta-EEF tasks,
+// the last command for joint-position tasks.
 // Episodes: success or the task horizon ends one (episode_status().done); the thread then
 // idles until begin_episode(seed) resets the env (the prepare pose) on it.
 // The Env (and its GL context) lives on the operator's thread; everything else is called from
@@ -31,9 +31,9 @@ namespace fluxvla::sim {
 struct SimOperatorOptions {
   double state_latency_s = 0.002;
   double camera_latency_s = 0.03;
-  double jitter_s = 0.002;          // uniform [0, jitter) added to each frame's latency
-  double camera_dropout = 0.0;      // probability a camera frame is lost
-  double dropout_from_s = -1;       // every stream silent in [from, to) seconds after start (< 0: none)
+  double jitter_s = 0.002;      // uniform [0, jitter) added to each frame's latency
+  double camera_dropout = 0.0;  // probability a camera frame is lost
+  double dropout_from_s = -1;   // every stream silent in [from, to) seconds after start (< 0: none)
   double dropout_to_s = -1;
   double min_command_interval_s = 0;  // rate limit of the command channel (0: none)
   double sync_tolerance_s = 0;        // 0: half a control period
@@ -80,7 +80,6 @@ class SimOperator final : public runtime::Operator {
  private:
   void thread_main(uint64_t seed);
   void publish(const Sample& obs, double stamp, double now_rel);
-  void hold_action(const Sample& obs, std::vector<double>* action) const;
 
   std::shared_ptr<const Task> task_;
   EnvOptions env_options_;

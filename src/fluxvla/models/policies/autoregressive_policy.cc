@@ -202,6 +202,10 @@ class AutoregressivePolicy final : public VLA {
     apply_lora(*this, o_.lora);
   }
 
+  RtcSupport rtc_support() const override {
+    return {.prefix = true, .guidance = false, .trained_max_delay = 0};
+  }
+
   std::vector<std::string> freezable_modules() const override {
     std::vector<std::string> out;
     for (const auto& c : named_children()) out.push_back(c.key());

@@ -344,6 +344,10 @@ class FlowMatchingPolicy final : public VLA {
     apply_lora(*this, o_.lora);
   }
 
+  RtcSupport rtc_support() const override {
+    return {.prefix = true, .guidance = true, .trained_max_delay = o_.flow.rtc_max_delay};
+  }
+
   std::vector<std::string> freezable_modules() const override {
     std::vector<std::string> out;
     for (const auto& c : named_children()) out.push_back(c.key());
