@@ -11,3 +11,7 @@ foreach(name rtc chunk_schedule sensor_sync runner)
     LIBS fluxvla::runtime
     LABELS runtime TIMEOUT 120)
 endforeach()
+# Driven by tests/interop/test_rtc_alignment.py (random schedules vs a numpy reimplementation).
+add_executable(rtc_schedule_probe rtc_schedule_probe.cc)
+target_link_libraries(rtc_schedule_probe PRIVATE fluxvla::runtime)
+fluxvla_project_target(rtc_schedule_probe)
