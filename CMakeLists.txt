@@ -42,6 +42,11 @@ add_subdirectory(src/fluxvla)
 add_subdirectory(apps/fluxvla)
 if(FLUXVLA_BUILD_TESTS)
   add_subdirectory(tests)
+  # The robot side (DESIGN.md section 3): runner, operators, post-processing and the serving
+  # client with their tests, built in CI with FLUXVLA_WITH_TORCH=OFF (scripts/test, stage robot-side).
+  get_property(robot_side_tests GLOBAL PROPERTY FLUXVLA_ROBOT_SIDE_TESTS)
+  add_custom_target(robot_side)
+  add_dependencies(robot_side fluxvla ${robot_side_tests})
 endif()
 if(FLUXVLA_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)

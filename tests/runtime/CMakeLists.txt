@@ -11,6 +11,11 @@ foreach(name rtc chunk_schedule sensor_sync runner)
     LIBS fluxvla::runtime
     LABELS runtime TIMEOUT 120)
 endforeach()
+foreach(name jerk_profile joint_qp joint_mpc jerk_filter jointwise_post_processor post_process_options trajectory postprocess)
+  set_property(GLOBAL APPEND PROPERTY FLUXVLA_ROBOT_SIDE_TESTS runtime_postprocess_${name}_test)
+endforeach()
+set_property(GLOBAL APPEND PROPERTY FLUXVLA_ROBOT_SIDE_TESTS
+  runtime_rtc_test runtime_chunk_schedule_test runtime_sensor_sync_test runtime_runner_test rtc_schedule_probe)
 # Driven by tests/interop/test_rtc_alignment.py (random schedules vs a numpy reimplementation).
 add_executable(rtc_schedule_probe rtc_schedule_probe.cc)
 target_link_libraries(rtc_schedule_probe PRIVATE fluxvla::runtime)

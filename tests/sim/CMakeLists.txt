@@ -9,3 +9,4 @@ fluxvla_add_test(sim_expert_test SOURCES expert_test.cc sim_test_util.h LIBS flu
 add_test(NAME sim_render_backends_test COMMAND sim_render_test --gtest_filter=RenderTest.EglAndOsMesaAgree)
 set_tests_properties(sim_render_backends_test PROPERTIES LABELS sim TIMEOUT 120
   ENVIRONMENT "FLUXVLA_SOURCE_DIR=${PROJECT_SOURCE_DIR};FLUXVLA_BINARY_DIR=${PROJECT_BINARY_DIR}")
+set_property(GLOBAL APPEND PROPERTY FLUXVLA_ROBOT_SIDE_TESTS sim_sim_operator_test)
