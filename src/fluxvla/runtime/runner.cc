@@ -1,6 +1,11 @@
 #include "fluxvla/runtime/runner.h"
 
+#include <pthread.h>
+#include <sched.h>
 #include <time.h>
+
+#include <cerrno>
+#include <cstring>
 
 #include <algorithm>
 #include <atomic>
@@ -35,6 +40,10 @@ void RunnerOptions::validate() const {
   if (!(control_hz >= 0)) throw ConfigError(fmt::format("control_hz: must be >= 0, got {}", control_hz));
   if (!(duration_s >= 0)) throw ConfigError(fmt::format("duration_s: must be >= 0, got {}", duration_s));
   if (episodes < 0) throw ConfigError(fmt::format("episodes: must be >= 0, got {}", episodes));
+  if (realtime_priority < 0 || realtime_priority > 99)
+    throw ConfigError(fmt::format("realtime_priority: must be in [0, 99], got {}", realtime_priority));
+  if (!(spin_s >= 0 && spin_s < 0.01))
+    throw ConfigError(fmt::format("spin_s: must be in [0, 0.01), got {}", spin_s));
   if (duration_s == 0 && episodes == 0)
     throw ConfigError("duration_s: 0 needs episodes > 0 (the run would not end)");
   try {
@@ -192,6 +201,7 @@ class DeploymentRunner::Run {
     if (r_.postprocessor_) r_.postprocessor_->reset();
     r_.operator_.start(r_.o_.seed);
     operator_started_ = true;
+    raise_priority();
     if (r_.o_.asynchronous) worker_ = std::thread([this] { inference_thread(); });
     wait_for_sensors();
     t0_ = monotonic_seconds();
@@ -202,7 +212,7 @@ class DeploymentRunner::Run {
     double last_wake = 0;
     for (int64_t k = 0;; ++k) {
       double tick = t0_ + static_cast<double>(k) * dt_;
-      sleep_until_monotonic(tick);
+      wait_for_tick(tick);
       double now = monotonic_seconds();
       if (now - tick > dt_) {  // woke up a period late or more: skip to the current tick
         const int64_t behind = static_cast<int64_t>(std::floor((now - tick) / dt_));
@@ -243,7 +253,38 @@ class DeploymentRunner::Run {
     }
   }
 
+  // SCHED_FIFO for the control thread only (the inference thread keeps normal scheduling).
+  void raise_priority() {
+    if (r_.o_.realtime_priority <= 0) return;
+    pthread_getschedparam(pthread_self(), &old_policy_, &old_param_);
+    sched_param p{};
+    p.sched_priority = static_cast<int>(r_.o_.realtime_priority);
+    if (const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p); rc != 0) {
+      log_warn(
+          "runtime.realtime_priority {}: SCHED_FIFO refused ({}); the control loop runs with normal "
+          "scheduling",
+          r_.o_.realtime_priority, std::strerror(rc));
+      return;
+    }
+    priority_raised_ = true;
+  }
+
+  void wait_for_tick(double tick) const {
+    const double spin = r_.o_.spin_s;
+    if (spin > 0) {
+      sleep_until_monotonic(tick - spin);
+      while (monotonic_seconds() < tick) {
+      }
+    } else {
+      sleep_until_monotonic(tick);
+    }
+  }
+
   void finish() noexcept {
+    if (priority_raised_) {
+      pthread_setschedparam(pthread_self(), old_policy_, &old_param_);
+      priority_raised_ = false;
+    }
     {
       std::lock_guard lock(mutex_);
       stopping_ = true;
@@ -488,6 +529,9 @@ class DeploymentRunner::Run {
   double dt_;
   double t0_ = 0, episode_start_ = 0;
   bool operator_started_ = false;
+  bool priority_raised_ = false;
+  int old_policy_ = SCHED_OTHER;
+  sched_param old_param_{};
   RunnerReport report_;
   std::vector<double> command_;
   Array raw_;

@@ -63,6 +63,8 @@ struct RunnerOptions {
   SensorLossAction on_sensor_loss = SensorLossAction::kHold;
   uint64_t seed = 0;
   bool record_trajectory = true;
+  int64_t realtime_priority = 0;
+  double spin_s = 0.0002;
 
   template <class V>
   void visit(V& v) {
@@ -81,6 +83,10 @@ struct RunnerOptions {
             "run).");
     v.field("seed", &seed, "Seed of the chunks' sampling noise and of the episodes.");
     v.field("record_trajectory", &record_trajectory, "Keep every tick's command for the report and plot.");
+    v.field("realtime_priority", &realtime_priority,
+            "SCHED_FIFO priority of the control thread during the run (1-99; 0: normal scheduling). Needs "
+            "CAP_SYS_NICE; refused: a warning, normal scheduling.");
+    v.field("spin_s", &spin_s, "Busy-wait the last spin_s seconds before each tick (0: sleep only).");
   }
   void validate() const;
 };
