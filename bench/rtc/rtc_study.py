@@ -53,7 +53,7 @@ def run_cell(task, method, d, s, trials, workers, out):
     cell = out / "cells" / f"{task}_{method}_d{d}_s{s}"
     sets = [f"eval.tasks=[{task}]", f"eval.trials={trials}", f"eval.execute_steps={s}",
             f"eval.inference_delay_steps={d}", f"eval.asynchronous={'true' if asynchronous else 'false'}",
-            f"eval.rtc.route={route}", "eval.videos=0", "eval.type=SimEvaluator"]
+            f"eval.rtc.route={route}", "eval.videos=0", "eval.type=SimEvaluator", "eval.threads=1"]
     cmd = [str(FLUXVLA), "eval", str(artifact), "--out", str(cell), "--workers", str(workers), "--no-progress",
            "--set", *sets]
     if (cell / "tasks.json").exists():
@@ -64,7 +64,7 @@ def run_cell(task, method, d, s, trials, workers, out):
         sys.exit(f"cell {cell.name} failed:\n{' '.join(cmd)}\n{proc.stderr[-3000:]}")
     t = json.loads((cell / "tasks.json").read_text())[0]
     t.update({"task": task, "method": method, "d": d, "s": s, "artifact": str(artifact.relative_to(ROOT)),
-              "wall_s": time.time() - start, "command": " ".join(cmd[:4] + ["--set", *sets])})
+              "wall_s": time.time() - start, "command": " ".join([str(FLUXVLA.relative_to(ROOT)), "eval", str(artifact.relative_to(ROOT)), "--set", *sets])})
     return t
 
 
@@ -104,10 +104,10 @@ def svg_bars(rows, task, metric, title, out):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--trials", type=int, default=100)
+    ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "runs" / "rtc_study"))
-    ap.add_argument("--grid", default="1:8,3:8,5:8,3:4", help="d:s cells")
+    ap.add_argument("--grid", default="2:8,4:8,6:8,3:4", help="d:s cells (inference delay : execute horizon)")
     ap.add_argument("--tasks", default=",".join(TASKS))
     a = ap.parse_args()
     out = pathlib.Path(a.out)
