@@ -69,6 +69,12 @@ void BM_JerkLimitedFilter_12x50(benchmark::State& state) {
 }
 BENCHMARK(BM_JerkLimitedFilter_12x50)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
+// Settle mode: H - 1 + settle_steps (15) plans per joint, the resampling reusing them.
+void BM_JerkLimitedFilterSettle_12x50(benchmark::State& state) {
+  run_processor(state, "{type: JerkLimitedFilter, mode: settle}");
+}
+BENCHMARK(BM_JerkLimitedFilterSettle_12x50)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
 void BM_JointQp_1x50(benchmark::State& state) {
   const auto chunks = stream(64, 50, 1, 1.0 / 30);
   JointQp qp(50, 1.0 / 30, {}, {5, 20, 20});
@@ -83,7 +89,10 @@ void BM_JointQp_1x50(benchmark::State& state) {
 }
 BENCHMARK(BM_JointQp_1x50)->Unit(benchmark::kMicrosecond);
 
-void BM_PlanToRest(benchmark::State& state) {
+// One time-optimal plan from random admissible starts: the closed-form selection (plan_to_rest)
+// and the sampled search it replaced (plan_to_rest_by_search, kept as the tests' reference).
+template <ProfileStatus (*Plan)(const JointState&, double, const KinematicLimits&, JerkProfile*)>
+void plan_random(benchmark::State& state) {
   Rng rng(3);
   std::vector<JointState> starts(256);
   std::vector<double> targets(256);
@@ -97,12 +106,17 @@ void BM_PlanToRest(benchmark::State& state) {
   JerkProfile p;
   size_t i = 0;
   for (auto _ : state) {
-    plan_to_rest(starts[i % 256], targets[i % 256], l, &p);
+    Plan(starts[i % 256], targets[i % 256], l, &p);
     benchmark::DoNotOptimize(p.num_phases);
     ++i;
   }
 }
+
+void BM_PlanToRest(benchmark::State& state) { plan_random<plan_to_rest>(state); }
 BENCHMARK(BM_PlanToRest)->Unit(benchmark::kNanosecond);
+
+void BM_PlanToRestBySearch(benchmark::State& state) { plan_random<plan_to_rest_by_search>(state); }
+BENCHMARK(BM_PlanToRestBySearch)->Unit(benchmark::kNanosecond);
 
 }  // namespace
 

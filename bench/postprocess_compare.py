@@ -28,7 +28,8 @@ divided by our num_threads 1 run. Our 2-thread run is reported separately, label
 Agreement (the run exits 1 after writing its JSON when a check fails; `agreement` records all):
   - Ruckig's positions vs our filter's, every step of every timed call: <= 1e-6 (the interop
     test's tolerance, tests/interop/test_postprocess_ruckig.py; both compute the same time-optimal
-    profile, so only round-off separates them: measured 9.3e-13).
+    profile, so only round-off separates them: measured 2.2e-14, 9.3e-13 before the closed-form
+    profile selection).
   - OSQP tight vs our MPC, over the joint solves OSQP reports `solved` (3477 of 3600 at
     --calls 300; the other 123 stop at max_iter 20000): max |dq| <= 1e-3 rad. OSQP's eps 1e-6
     bounds its residuals, not its distance to the optimum; on this badly conditioned QP (a triple

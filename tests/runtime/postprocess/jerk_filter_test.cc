@@ -2,8 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
+#include "fluxvla/runtime/postprocess/jerk_profile.h"
 #include "test_support.h"
 #include "test_util.h"
 
@@ -42,6 +45,54 @@ TEST_F(JerkFilterTest, RandomReferencesNeverViolateLimitsInEitherMode) {
       ASSERT_EQ(out.position(0, d), ref.position(0, d)) << "row 0 keeps the initial state";
       ASSERT_EQ(out.velocity(0, d), 0.0);
       ASSERT_LE(limit_ratio(out, d, V, A, J), 1 + 1e-6) << "case " << c << " joint " << d;
+    }
+  }
+}
+
+// Settle mode resamples the compressed run with the run's own plans; the result must be what
+// running the whole extended run first and resampling it afterwards (a second plan per row,
+// step_towards) gives, bit for bit.
+TEST_F(JerkFilterTest, SettleResamplingEqualsResamplingAStoredRun) {
+  FLUXVLA_TEST_SEED_SCOPE(seed, 43);
+  Rng rng(seed);
+  for (int c = 0; c < test_repeat(20); ++c) {
+    const int64_t H = rng.uniform_int(2, 60), D = rng.uniform_int(1, 4), E = rng.uniform_int(1, 20);
+    const double dt = rng.uniform(0.005, 0.1);
+    const double V = rng.uniform(0.3, 5), A = rng.uniform(1, 20), J = rng.uniform(2, 80);
+    auto pp =
+        build(fmt::format("{{type: JerkLimitedFilter, mode: settle, settle_steps: {}, max_velocity: [{}], "
+                          "max_acceleration: [{}], max_jerk: [{}]}}",
+                          E, V, A, J),
+              H, D);
+    const Trajectory ref = random_reference(&rng, H, D, 0, dt, 1.0, 0.05);
+    Trajectory out;
+    ASSERT_EQ(pp->process(ref, &out).num_fallbacks, 0) << "case " << c;
+    const int L = static_cast<int>(H);
+    const double k = static_cast<double>(L - 1 + E) / static_cast<double>(L - 1);
+    const KinematicLimits slow{V / k, A / (k * k), J / (k * k * k)};
+    for (int64_t d = 0; d < D; ++d) {
+      auto target = [&](int i) { return ref.position(std::min(i, L - 1), d); };
+      std::vector<JointState> run(L + E);
+      run[0] = {ref.position(0, d), 0.0, 0.0};
+      for (int i = 1; i < L + E; ++i) {
+        run[i] = run[i - 1];
+        step_towards(&run[i], target(i), dt, slow);
+      }
+      for (int i = 1; i < L; ++i) {
+        const double tau = i * k;
+        int step = static_cast<int>(std::floor(tau + 1e-12));
+        double frac = tau - step;
+        if (step >= L + E - 1) {
+          step = L + E - 1;
+          frac = 0;
+        }
+        JointState s = run[step];
+        if (frac > 1e-12) step_towards(&s, target(step + 1), frac * dt, slow);
+        ASSERT_EQ(out.position(i, d), s.position) << "case " << c << " joint " << d << " row " << i;
+        ASSERT_EQ(out.velocity(i, d), s.velocity * k) << "case " << c << " joint " << d << " row " << i;
+        ASSERT_EQ(out.acceleration(i, d), s.acceleration * k * k)
+            << "case " << c << " joint " << d << " row " << i;
+      }
     }
   }
 }

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <string>
 
 #include "fluxvla/core/rng.h"
 #include "test_support.h"
@@ -71,10 +72,35 @@ TEST_F(JerkProfileTest, RandomStartsReachTargetWithinLimits) {
   }
 }
 
+// plan_to_rest (closed-form selection) against plan_to_rest_by_search (sampling both families
+// over their whole ranges): same duration, the profile ends at the target at rest with valid
+// phases. `worst` keeps the largest relative duration difference and end error seen.
+void expect_matches_search(const JointState& s, double target, const KinematicLimits& l,
+                           const std::string& context, double worst[2]) {
+  JerkProfile fast, search;
+  ASSERT_EQ(plan_to_rest(s, target, l, &fast), ProfileStatus::kOk) << context;
+  ASSERT_EQ(plan_to_rest_by_search(s, target, l, &search), ProfileStatus::kOk) << context;
+  const double tf = fast.duration_s(), ts = search.duration_s();
+  const double ratio = std::fabs(tf - ts) / std::max(ts, 1e-9);
+  const JointState e = fast.end();
+  const double end_err =
+      std::max({std::fabs(e.position - target), std::fabs(e.velocity), std::fabs(e.acceleration)});
+  worst[0] = std::max(worst[0], ratio);
+  worst[1] = std::max(worst[1], end_err);
+  ASSERT_LE(ratio, 1e-9) << context << ": start " << s.position << " " << s.velocity << " " << s.acceleration
+                         << " target " << target << " limits " << l.max_velocity << " " << l.max_acceleration
+                         << " " << l.max_jerk << ": " << tf << " s vs " << ts << " s";
+  ASSERT_LE(end_err, 1e-9) << context;
+  for (int i = 0; i < fast.num_phases; ++i) {
+    ASSERT_GT(fast.phases[i].duration_s, 0) << context;
+    ASSERT_LE(std::fabs(fast.phases[i].jerk), l.max_jerk) << context;
+  }
+}
+
 TEST_F(JerkProfileTest, ClosedFormSelectionMatchesSearch) {
   FLUXVLA_TEST_SEED_SCOPE(seed, 13);
   Rng rng(seed);
-  double worst_ratio = 0, worst_end = 0;
+  double worst[2] = {0, 0};
   for (int c = 0; c < test_repeat(20000); ++c) {
     const KinematicLimits l{rng.uniform(0.2, 6), rng.uniform(0.5, 30), rng.uniform(1, 80)};
     JointState s;
@@ -85,22 +111,38 @@ TEST_F(JerkProfileTest, ClosedFormSelectionMatchesSearch) {
       if (c % 3 == 1) s.acceleration = 0;
       if (c % 9 == 2) s.velocity = 0;
     } while (!is_admissible_start(s, l));
-    const double target = rng.uniform(-2, 2);
-    JerkProfile fast, search;
-    ASSERT_EQ(plan_to_rest(s, target, l, &fast), ProfileStatus::kOk) << "case " << c;
-    ASSERT_EQ(plan_to_rest_by_search(s, target, l, &search), ProfileStatus::kOk) << "case " << c;
-    const double tf = fast.duration_s(), ts = search.duration_s();
-    const double ratio = std::fabs(tf - ts) / std::max(ts, 1e-9);
-    worst_ratio = std::max(worst_ratio, ratio);
-    const JointState e = fast.end();
-    const double end_err = std::max({std::fabs(e.position - target), std::fabs(e.velocity), std::fabs(e.acceleration)});
-    worst_end = std::max(worst_end, end_err);
-    ASSERT_LE(ratio, 1e-9) << "case " << c << " start " << s.position << " " << s.velocity << " "
-                            << s.acceleration << " target " << target << " limits " << l.max_velocity << " "
-                            << l.max_acceleration << " " << l.max_jerk << ": " << tf << " vs " << ts;
-    ASSERT_LE(end_err, 1e-9) << "case " << c;
+    // Mostly nearby targets (the filter's), some far ones (holds at A, cruise at V).
+    const double target = s.position + (c % 4 == 0 ? rng.uniform(-20, 20) : rng.uniform(-2, 2));
+    expect_matches_search(s, target, l, "case " + std::to_string(c), worst);
   }
-  std::printf("closed form vs search: max duration diff %.3g relative, max end error %.3g\n", worst_ratio, worst_end);
+  std::printf("closed form vs search: max duration diff %.3g relative, max end error %.3g\n", worst[0],
+              worst[1]);
+}
+
+TEST_F(JerkProfileTest, ClosedFormSelectionMatchesSearchOnLimitsAndSegmentEnds) {
+  const KinematicLimits l{1.5, 4.0, 10.0};
+  const double V = 1.5, A = 4.0, J = 10.0;
+  const JointState starts[] = {
+      {0, 0, 0},
+      {0, V, 0},                          // cruising at the velocity limit
+      {0, -V, 0},                         //
+      {0, 0, A},                          // at the acceleration limit
+      {0, 0.3, -A},                       //
+      {0, V - 2.0 * 2.0 / (2 * J), 2.0},  // v + a|a|/2J exactly at V
+      {0, -1.0, 2.0},                     // braking
+      {0, 1.0, -2.0},                     //
+  };
+  double worst[2] = {0, 0};
+  int c = 0;
+  for (const JointState& s : starts) {
+    JerkProfile stop;
+    plan_stop(s, l, &stop);
+    const double at_stop = stop.end().position;
+    for (double target : {0.0, 1e-9, -1e-9, 0.05, -0.05, 0.5, -0.5, 3.0, -3.0, 50.0, -50.0, at_stop,
+                          at_stop + 1e-9, at_stop - 1e-9, at_stop + 1e-3, at_stop - 1e-3}) {
+      expect_matches_search(s, target, l, "structured case " + std::to_string(c++), worst);
+    }
+  }
 }
 
 TEST_F(JerkProfileTest, StepTowardsLandsExactlyAndRespectsLimits) {

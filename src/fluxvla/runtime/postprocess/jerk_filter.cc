@@ -16,7 +16,6 @@ void JerkLimitedFilter::Options::validate() const {
 
 JerkLimitedFilter::JerkLimitedFilter(Options options, const BuildContext& ctx, TrajectoryLayout layout)
     : JointwisePostProcessor(options, ctx.path, layout), options_(std::move(options)) {
-  extended_.resize(static_cast<size_t>(num_joints()) * (layout.horizon + options_.settle_steps));
   compression_.assign(num_joints(), 1.0);
   settled_.assign(num_joints(), 1);
 }
@@ -26,7 +25,8 @@ void JerkLimitedFilter::process_joint(const JointSegment& seg, JointReport* repo
   const double dt = seg.period_s;
   report->status = is_admissible_start(seg.initial, lim) ? JointStatus::kOk : JointStatus::kInadmissibleStart;
   const int L = seg.length;
-  const bool settle = common().mode == ExecutionMode::kSettle && options_.settle_steps > 0;
+  // A one-row segment (a stitch leaving only the initial row) has nothing to compress.
+  const bool settle = common().mode == ExecutionMode::kSettle && options_.settle_steps > 0 && L > 1;
   if (!settle) {
     JointState s = seg.initial;
     seg.out_q[0] = s.position;
@@ -43,40 +43,47 @@ void JerkLimitedFilter::process_joint(const JointSegment& seg, JointReport* repo
     settled_[seg.slot] = s.velocity == 0.0 && s.acceleration == 0.0 && s.position == seg.reference[L - 1];
     return;
   }
-  // Settle: run in the compressed time frame (see the header), then resample.
+  // Settle: run in the compressed time frame (see the header) and resample on the way. Row i lies
+  // tau = i c periods into the run: k = floor(tau) steps, then frac = tau - k of a period along the
+  // plan from the state after k steps towards target(k + 1). That is the plan step k + 1 of the
+  // run makes anyway (same state, target and limits), so one plan serves both and no state of
+  // the run needs keeping.
   const int E = static_cast<int>(options_.settle_steps);
   const double c = static_cast<double>(L - 1 + E) / static_cast<double>(L - 1);
   const KinematicLimits slow{lim.max_velocity / c, lim.max_acceleration / (c * c),
                              lim.max_jerk / (c * c * c)};
-  JointState* ext = &extended_[static_cast<size_t>(seg.slot) * (layout().horizon + E)];
+  const int last = L + E - 1;
   auto target = [&](int k) { return seg.reference[std::min(k, L - 1)]; };
-  ext[0] = {seg.initial.position, seg.initial.velocity / c, seg.initial.acceleration / (c * c)};
-  for (int k = 1; k < L + E; ++k) {
-    ext[k] = ext[k - 1];
-    step_towards(&ext[k], target(k), dt, slow);
-  }
-  for (int i = 0; i < L; ++i) {
-    const double tau = i * c;
-    int k = static_cast<int>(std::floor(tau + 1e-12));
-    double frac = tau - k;
-    if (k >= L + E - 1) {
-      k = L + E - 1;
-      frac = 0;
-    }
-    JointState s = ext[k];
-    if (frac > 1e-12) step_towards(&s, target(k + 1), frac * dt, slow);
+  auto write_row = [&](int i, const JointState& s) {
     seg.out_q[i] = s.position;
     seg.out_v[i] = s.velocity * c;
     seg.out_a[i] = s.acceleration * c * c;
+  };
+  // The step of the run row i falls into (rows past the run's end hold its end state).
+  auto row_step = [&](int i, double* frac) {
+    const double tau = i * c;
+    const int k = static_cast<int>(std::floor(tau + 1e-12));
+    *frac = tau - k;
+    return std::min(k, last);
+  };
+  JointState s{seg.initial.position, seg.initial.velocity / c, seg.initial.acceleration / (c * c)};
+  JerkProfile profile;
+  int row = 0;
+  double frac = 0;
+  for (int k = 0; k < last; ++k) {
+    const ProfileStatus status = plan_to_rest(s, target(k + 1), slow, &profile);
+    for (; row < L && row_step(row, &frac) == k; ++row) {
+      write_row(row, frac > 1e-12 ? advance(profile, status, s, target(k + 1), frac * dt) : s);
+    }
+    s = advance(profile, status, s, target(k + 1), dt);
   }
+  for (; row < L; ++row) write_row(row, s);
   // Row 0 is the initial state by construction; remove the round-off of the division.
   seg.out_v[0] = seg.initial.velocity;
   seg.out_a[0] = seg.initial.acceleration;
-  const JointState& last = ext[L + E - 1];
   report->iterations = L - 1 + E;
   compression_[seg.slot] = c;
-  settled_[seg.slot] =
-      last.velocity == 0.0 && last.acceleration == 0.0 && last.position == seg.reference[L - 1];
+  settled_[seg.slot] = s.velocity == 0.0 && s.acceleration == 0.0 && s.position == seg.reference[L - 1];
 }
 
 }  // namespace fluxvla::postprocess

@@ -13,8 +13,9 @@
 //             and initial state (q0, v0/c, a0/c^2): the resampled rows then start exactly at the
 //             initial state and respect V, A, J. The output is verified again after resampling
 //             (the common verification); a violation falls back and is reported.
-// Real-time: buffers (H + settle_steps states per joint) are allocated at construction;
-// process() does not allocate.
+//             The resampling reuses the run's own plans (row i needs the plan of step
+//             floor(i c) + 1), so settle mode costs H - 1 + settle_steps plans per joint.
+// Real-time: no buffers beyond the common ones; process() does not allocate.
 #pragma once
 
 #include <vector>
@@ -49,7 +50,6 @@ class JerkLimitedFilter final : public JointwisePostProcessor {
   bool settled(int slot) const override { return settled_[slot] != 0; }
 
   Options options_;
-  std::vector<JointState> extended_;  // [num_joints][H + settle_steps]
   std::vector<double> compression_;
   std::vector<char> settled_;
 };

@@ -1,11 +1,10 @@
 #include "fluxvla/runtime/postprocess/jerk_profile.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
-#include <cstdio>
-#include <cstdlib>
-struct Ctr{long plans=0,search=0,iters=0,f2=0,cruise=0,stop=0,evals=0; ~Ctr(){std::fprintf(stderr,"plans %ld search %ld f2 %ld cruise %ld stop %ld iters/solve %.2f\n",plans,search,f2,cruise,stop,double(iters)/(plans-search-cruise-stop));}} g_ctr;
 
 namespace fluxvla::postprocess {
 namespace {
@@ -80,11 +79,15 @@ double find_root(double lo, double hi, double flo, double fhi, double scale, F&&
   return x;
 }
 
-
 // ---- Closed-form profile selection (plan_to_rest; the derivation is in the header) ----
+// Distances are scaled by J^2 (X = J^2 x) so that the iterations need no division by J.
 
-// A start state seen in a frame mirrored by the sign `d` (d = +1 or -1), with the two
-// constants of the distance formulas: c = a^2/2 - J v and k = a^3/3 - J v a.
+struct Limits {
+  double A, J, inv_A, inv_J;
+};
+
+// The start state in a frame mirrored by d (+1 or -1), with the constants of the distance
+// formulas: c = a^2/2 - J v and k = a^3/3 - J v a.
 struct MirroredStart {
   double v = 0, a = 0, c = 0, k = 0;
 };
@@ -94,79 +97,124 @@ MirroredStart mirrored(const JointState& start, double d, double J) {
   m.v = d * start.velocity;
   m.a = d * start.acceleration;
   m.c = 0.5 * m.a * m.a - J * m.v;
-  m.k = m.a * (m.a * m.a / 3.0 - J * m.v);
+  m.k = m.a * (m.a * m.a * (1.0 / 3.0) - J * m.v);
   return m;
 }
 
-// A distance and its derivative with respect to the chain parameter.
+// A scaled distance and its first two derivatives with respect to a segment's parameter.
 struct Distance {
-  double x = 0, dx = 0;
+  double x = 0, dx = 0, ddx = 0;
 };
 
-// (v, a) -> (w, 0) upwards, parametrised by the unconstrained acceleration peak u = sqrt(J w + c)
-// (u >= max(a, 0)); the peak is cut at A (a hold phase) when u > A. dx is d/du.
-inline Distance first_change(const MirroredStart& m, double u, double A, double J) {
-  const double u2 = u * u, J2 = J * J;
-  if (u <= A) return {(u * (u2 - 2.0 * m.c) + m.k) / J2, u2 / J2 + 2.0 * (u2 - m.c) / J2};
-  const double w = (u2 - m.c) / J;
-  return {((u2 + A * A) * (0.5 * u2 - m.c) / A + m.k) / J2, (w / A + 0.5 * A / J) * 2.0 * u / J};
+// (v, a) -> (w, 0) upwards, as a function of the unconstrained acceleration peak u = sqrt(J w + c)
+// (u >= max(a, 0)); the peak is cut at A (a hold phase) when u > A. Derivatives in u.
+inline Distance first_change(const MirroredStart& m, double u, const Limits& l) {
+  const double u2 = u * u, A2 = l.A * l.A;
+  if (u <= l.A) return {u * (u2 - 2.0 * m.c) + m.k, 3.0 * u2 - 2.0 * m.c, 6.0 * u};
+  return {(u2 + A2) * (0.5 * u2 - m.c) * l.inv_A + m.k, u * (A2 - 2.0 * m.c + 2.0 * u2) * l.inv_A,
+          (A2 - 2.0 * m.c + 6.0 * u2) * l.inv_A};
 }
 
-// (w, 0) -> (0, 0) for w >= 0; dx is d/dw.
-inline Distance second_change(double w, double A, double J) {
-  if (J * w <= A * A) {
-    const double r = std::sqrt(w / J);
-    return {w * r, 1.5 * r};
-  }
-  return {0.5 * w * (w / A + A / J), w / A + 0.5 * A / J};
+// (w, 0) -> (0, 0) as a function of the unconstrained acceleration peak p = sqrt(J w) >= 0.
+// Derivatives in p.
+inline Distance second_change(double p, const Limits& l) {
+  const double p2 = p * p;
+  if (p <= l.A) return {p2 * p, 3.0 * p2, 6.0 * p};
+  return {0.5 * p2 * (p2 * l.inv_A + l.A), p * (2.0 * p2 * l.inv_A + l.A), 6.0 * p2 * l.inv_A + l.A};
 }
 
-// Chain segment 1: (v, a) -> (w, 0) -> (0, 0), w = (u^2 - c) / J >= 0; dx is d/du.
-inline Distance peak_then_stop(const MirroredStart& m, double u, double A, double J) {
-  const double w = std::max(0.0, (u * u - m.c) / J);
-  const Distance first = first_change(m, u, A, J);
-  const Distance second = second_change(w, A, J);
-  return {first.x + second.x, first.dx + second.dx * 2.0 * u / J};
+// Segment 1: (v, a) -> (w, 0) -> (0, 0), w >= 0, parametrised by sigma = u + p. As
+// u^2 - p^2 = c: u = (sigma + c/sigma)/2, p = (sigma - c/sigma)/2, with no square root and smooth
+// at both ends of the segment. Derivatives in sigma.
+inline Distance peak_then_stop(const MirroredStart& m, double sigma, const Limits& l) {
+  const double inv = 1.0 / sigma, cs = m.c * inv, cs2 = cs * inv;
+  const double u = 0.5 * (sigma + cs), p = std::max(0.0, 0.5 * (sigma - cs));
+  const Distance first = first_change(m, u, l);
+  const Distance second = second_change(p, l);
+  const double du = 0.5 * (1.0 - cs2), dp = 0.5 * (1.0 + cs2), d2 = cs2 * inv;  // u'' = -p'' = c/sigma^3
+  return {first.x + second.x, first.dx * du + second.dx * dp,
+          first.ddx * du * du + second.ddx * dp * dp + (first.dx - second.dx) * d2};
 }
 
-// Chain segment 2 (a < 0 < v + a|a|/2J): ramp a up to r in [a, 0], then stop (acceleration down
-// to -q, q = sqrt(r^2 + g), g = J v - a^2/2 = -c, held at -A when q > A, back to 0); dx is d/dr.
-inline Distance relax_then_stop(const MirroredStart& m, double r, double A, double J) {
-  const double g = -m.c, J2 = J * J, r2 = r * r;
+// Segment 2 (a < 0 < v + a|a|/2J): ramp a up to r in [a, 0], then stop: the acceleration goes
+// down to -q, q = sqrt(r^2 + g) with g = J v - a^2/2 = -c (held at -A when q > A), back to 0.
+// Derivatives in r.
+inline Distance relax_then_stop(const MirroredStart& m, double r, const Limits& l) {
+  const double A = l.A, g = -m.c, r2 = r * r;
   const double q2 = r2 + g, q = std::sqrt(q2);
-  if (q <= A) return {(m.k + r * (r2 + 2.0 * g) + q2 * q) / J2, (2.0 * g + 3.0 * r * (r + q)) / J2};
-  const double x = A * m.k + r2 * (0.5 * r2 + A * r + 0.5 * A * A + g) + 2.0 * A * g * r + 0.5 * g * (A * A + g);
-  return {x / (J2 * A), (A + r) * (r * (A + 2.0 * r) + 2.0 * g) / (A * J2)};
+  if (q <= A)
+    return {m.k + r * (r2 + 2.0 * g) + q2 * q, 2.0 * g + 3.0 * r * (r + q), 3.0 * (r + q) * (r + q) / q};
+  const double x =
+      A * m.k + r2 * (0.5 * r2 + A * r + 0.5 * A * A + g) + 2.0 * A * g * r + 0.5 * g * (A * A + g);
+  return {x * l.inv_A, (A + r) * (r * (A + 2.0 * r) + 2.0 * g) * l.inv_A,
+          (2.0 * g + 6.0 * r * (r + A) + A * A) * l.inv_A};
 }
 
-// Root of f(x) = y on [lo, hi] for f increasing and convex, f(lo) <= y <= f(hi): Newton from the
-// secant point, bracketed (a step leaving the bracket bisects). Returns false without convergence.
+enum class Solve { kRoot, kBeyondHi, kFailed };
+
+// Root of f(x) = y for f increasing on [lo, hi] with f(lo) <= y, starting from `x`: Halley's
+// iteration (cubic convergence) kept inside the shrinking bracket (a step leaving it bisects).
+// When f(hi) is not known to be >= y (`hi_known` false) it is evaluated the first time a step
+// leaves the bracket upwards, and kBeyondHi returned when f(hi) < y. Converged when the residual
+// is within `tolerance` or a step is below `x_tolerance` (the next error being ~ step^3).
 template <class F>
-bool solve_increasing(F&& f, double y, double lo, double hi, double f_lo, double f_hi, double tolerance,
-                      double* root) {
-  double x = f_hi > f_lo ? lo + (hi - lo) * ((y - f_lo) / (f_hi - f_lo)) : 0.5 * (lo + hi);
-  for (int iter = 0; iter < 64; ++iter) {
-    ++g_ctr.iters;
+Solve solve_increasing(F&& f, double y, double lo, double hi, bool hi_known, double x, double x_tolerance,
+                       double tolerance, double* root) {
+  if (!(x > lo && x < hi)) x = 0.5 * (lo + hi);
+  for (int iter = 0; iter < 100; ++iter) {
     const Distance d = f(x);
     const double residual = d.x - y;
     if (std::fabs(residual) <= tolerance) {
       *root = x;
-      return true;
+      return Solve::kRoot;
     }
     if (residual < 0) {
       lo = x;
     } else {
       hi = x;
+      hi_known = true;
     }
-    double next = x - residual / d.dx;
-    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
-    if (next == x || hi - lo <= 4e-16 * std::fabs(hi)) {
+    const double denominator = 2.0 * d.dx * d.dx - residual * d.ddx;
+    const double step = denominator > 0 ? 2.0 * residual * d.dx / denominator : residual / d.dx;
+    double next = x - step;
+    if (!(next > lo && next < hi)) {
+      if (!hi_known && !(next < hi)) {
+        if (f(hi).x < y) return Solve::kBeyondHi;
+        hi_known = true;
+      }
+      next = 0.5 * (lo + hi);
+    } else if (std::fabs(step) <= x_tolerance) {
       *root = next;
-      return std::fabs(f(next).x - y) <= 1e6 * tolerance;
+      return Solve::kRoot;
     }
+    if (next == x) break;
     x = next;
   }
-  return false;
+  *root = x;
+  return std::fabs(f(x).x - y) <= 1e3 * tolerance ? Solve::kRoot : Solve::kFailed;
+}
+
+// Cube root of x > 0 to ~2e-5 relative (an exponent-thirding bit pattern, one Halley step), for
+// initial guesses only; several times cheaper than std::cbrt, which showed in profiles.
+inline double approx_cbrt(double x) {
+  const double t = std::bit_cast<double>(std::bit_cast<uint64_t>(x) / 3 + 0x2a9f7893782da1ceULL);
+  const double t3 = t * t * t;
+  return t * (t3 + 2.0 * x) / (2.0 * t3 + x);
+}
+
+// Appends a phase to `out` unless it is empty.
+inline void append(JerkProfile* out, double duration_s, double jerk) {
+  if (duration_s > 0) out->phases[out->num_phases++] = {duration_s, jerk};
+}
+
+// Appends an acceleration excursion from a_from to rise * min(peak, A) and back to 0 (`rise`, +1
+// or -1, the jerk sign towards the peak), with a hold of (peak^2 - A^2)/(J A) at A when the
+// unconstrained peak magnitude `peak` exceeds A.
+inline void append_excursion(JerkProfile* out, double a_from, double peak, double rise, const Limits& l) {
+  const double top = std::min(peak, l.A);
+  append(out, std::max(0.0, top - rise * a_from) * l.inv_J, rise * l.J);
+  if (peak > l.A) append(out, (peak - l.A) * (peak + l.A) * l.inv_A * l.inv_J, 0.0);
+  append(out, top * l.inv_J, -rise * l.J);
 }
 
 }  // namespace
@@ -208,7 +256,6 @@ bool is_admissible_start(const JointState& s, const KinematicLimits& l, double t
 
 ProfileStatus plan_to_rest_by_search(const JointState& start, double target, const KinematicLimits& l,
                                      JerkProfile* out) {
-  ++g_ctr.search;
   out->start = start;
   out->num_phases = 0;
   if (!std::isfinite(start.position) || !std::isfinite(start.velocity) ||
@@ -305,86 +352,123 @@ ProfileStatus plan_to_rest_by_search(const JointState& start, double target, con
   return status;
 }
 
-
-ProfileStatus plan_to_rest(const JointState& start, double target, const KinematicLimits& l, JerkProfile* out) {
-  const double V = l.max_velocity, A = l.max_acceleration, J = l.max_jerk;
+ProfileStatus plan_to_rest(const JointState& start, double target, const KinematicLimits& limits,
+                           JerkProfile* out) {
   const double v0 = start.velocity, a0 = start.acceleration;
-  const double v_natural = v0 + a0 * std::fabs(a0) / (2.0 * J);
-  ++g_ctr.plans;
-  // Closed-form selection needs a strictly admissible, finite start; the rest (non-finite input,
-  // starts forcing a violation, or the round-off of a start on a limit) takes the search.
-  if (!(std::fabs(a0) <= A && std::fabs(v0) <= V && std::fabs(v_natural) <= V && std::isfinite(start.position) &&
-        std::isfinite(target))) {
-    return plan_to_rest_by_search(start, target, l, out);
+  const double v_natural = v0 + 0.5 * a0 * std::fabs(a0) / limits.max_jerk;
+  // A start on a limit up to round-off (cruising at V, holding A, or on the approach to either)
+  // is planned with that limit widened to the start's value (by 1e-12 at most).
+  double V = limits.max_velocity, A = limits.max_acceleration;
+  const double v_start = std::max(std::fabs(v0), std::fabs(v_natural));
+  if (v_start > V && v_start <= V * (1 + 1e-12)) V = v_start;
+  if (std::fabs(a0) > A && std::fabs(a0) <= A * (1 + 1e-12)) A = std::fabs(a0);
+  // The selection needs an admissible, finite start; the rest (non-finite input, starts forcing
+  // a violation) takes the search.
+  if (!(std::fabs(a0) <= A && v_start <= V && std::isfinite(start.position) && std::isfinite(target))) {
+    return plan_to_rest_by_search(start, target, limits, out);
   }
+  const double J = limits.max_jerk;
+  const Limits l{A, J, 1.0 / A, 1.0 / J};
   out->start = start;
   out->num_phases = 0;
-  auto emit = [out](const JerkPhase* phases, int n) {
-    for (int i = 0; i < n; ++i) {
-      if (phases[i].duration_s > 0) out->phases[out->num_phases++] = phases[i];
-    }
-  };
-  JerkPhase phases[4];
-  // The stop: the fastest way to v = a = 0, upwards (in the frame mirrored by s) when v_natural <= 0.
+  const double J2 = J * J;
+  // 1. The stop, the fastest way to v = a = 0: upwards in the frame mirrored by s.
   const double s = v_natural <= 0 ? 1.0 : -1.0;
   const MirroredStart stop_frame = mirrored(start, s, J);
   const double u_stop = std::sqrt(std::max(0.0, stop_frame.c));
-  const double stop_x = first_change(stop_frame, u_stop, A, J).x;  // in the s frame
-  const double delta = (target - start.position) - s * stop_x;
-  if (delta == 0) {++g_ctr.stop;
-    emit(phases, velocity_change(v0, a0, 0.0, A, J, phases));
+  const double X_stop = first_change(stop_frame, u_stop, l).x;
+  const double delta = J2 * (target - start.position) - s * X_stop;
+  const double scale = J2 * (1.0 + std::fabs(target) + std::fabs(start.position));
+  // A target within round-off of the stop takes the stop (the search accepts it too): the time
+  // to reach a target d beyond the stop grows like d^(1/3), so round-off would otherwise add a
+  // spurious micro-motion.
+  if (std::fabs(delta) <= 1e-14 * scale) {
+    JerkPhase phases[3];
+    const int n = velocity_change(v0, a0, 0.0, A, J, phases);
+    for (int i = 0; i < n; ++i) append(out, phases[i].duration_s, phases[i].jerk);
     return ProfileStatus::kOk;
   }
-  // Mirror so that the target lies beyond the stop (D > the stop's distance).
+  // 2. Mirror by d so that the target lies beyond the stop, and find the segment of the chain
+  //    stop -> [segment 2] -> segment 1 -> cruise that reaches it.
   const double d = delta > 0 ? 1.0 : -1.0;
-  const double D = d * (target - start.position);
+  const double Y = d * J2 * (target - start.position);
   const MirroredStart m = d == s ? stop_frame : mirrored(start, d, J);
-  const double D_stop = d * s * stop_x;
-  const double scale = 1.0 + std::fabs(target) + std::fabs(start.position);
-  const double tolerance = 2e-15 * scale;
-  double u_lo = 0, D_lo = D_stop;
+  const double tolerance = 1e-15 * scale;
+  const double X_stop_d = d * s * X_stop;
+  // Where segment 1 starts: its peaks (u, p) there and the distance.
+  double u_lo = 0, p_lo = 0, X_lo = X_stop_d;
   if (d == s) {
-    u_lo = u_stop;  // segment 1 starts at the stop itself (w = 0)
+    u_lo = u_stop;  // at the stop itself (w = 0)
   } else if (m.a < 0) {
-    // Segment 2 first: relax the braking acceleration, up to r = 0 where segment 1 starts (w = v_natural).
-    u_lo = 0;
-    D_lo = peak_then_stop(m, 0.0, A, J).x;
-    if (D < D_lo) {
-      ++g_ctr.f2;
+    // After segment 2 (relax the braking acceleration up to r = 0): u = 0, w = v + a|a|/2J. The
+    // segment is empty when that velocity is 0 (g = 0: the stop only ramps a to 0).
+    const double g = std::max(0.0, -m.c);
+    p_lo = std::sqrt(g);
+    X_lo = first_change(m, 0.0, l).x + second_change(p_lo, l).x;
+    if (g > 0 && Y < X_lo) {
       double r = 0;
-      const auto f = [&](double x) { return relax_then_stop(m, x, A, J); };
-      if (!solve_increasing(f, D, m.a, 0.0, D_stop, D_lo, tolerance, &r)) {
-        return plan_to_rest_by_search(start, target, l, out);
+      const double guess = m.a * (X_lo - Y) / (X_lo - X_stop_d);
+      const auto f = [&](double x) { return relax_then_stop(m, x, l); };
+      if (solve_increasing(f, Y, m.a, 0.0, true, guess, 1e-9 * -m.a, tolerance, &r) != Solve::kRoot) {
+        return plan_to_rest_by_search(start, target, limits, out);
       }
-      const double r_orig = d * r;
-      phases[0] = {std::fabs(a0 - r_orig) / J, r_orig > a0 ? J : -J};
-      JointState x = integrate(start, phases[0].jerk, phases[0].duration_s);
-      emit(phases, 1);
-      emit(phases, velocity_change(x.velocity, r_orig, 0.0, A, J, phases));
+      append(out, (r - m.a) * l.inv_J, J);
+      append_excursion(out, r, std::sqrt(r * r + g), -1.0, l);
+      for (int i = 0; i < out->num_phases; ++i) out->phases[i].jerk *= d;
       return ProfileStatus::kOk;
     }
   } else {
-    u_lo = m.a;  // segment 1 starts at the stop (the acceleration ramps to 0 at w = v_natural)
+    u_lo = m.a;  // at the stop, which ramps a to 0 at w = v + a|a|/2J
+    p_lo = std::sqrt(std::max(0.0, m.a * m.a - m.c));
   }
-  const double u_hi = std::sqrt(J * V + m.c);  // w = V
-  if (!(u_hi >= u_lo)) return plan_to_rest_by_search(start, target, l, out);
-  const double D_hi = peak_then_stop(m, u_hi, A, J).x;
-  double w = V, cruise_s = 0;
-  if (D >= D_hi) {
-    cruise_s = (D - D_hi) / V; ++g_ctr.cruise;
-  } else {
-    double u = 0;
-    const auto f = [&](double x) { return peak_then_stop(m, x, A, J); };
-    if (!solve_increasing(f, D, u_lo, u_hi, D_lo, D_hi, tolerance, &u)) {
-      return plan_to_rest_by_search(start, target, l, out);
+  const double sigma_lo = u_lo + p_lo;
+  // 3. Segment 1 up to w = V, or the cruise beyond. (A start whose v + a|a|/2J is V up to
+  //    round-off may put the end of the segment before its start: then it is a point.)
+  double u_hi = std::sqrt(std::max(0.0, J * V + m.c)), p_hi = std::sqrt(J * V);
+  double sigma_hi = u_hi + p_hi;
+  if (!(sigma_hi >= sigma_lo)) {
+    if (!(sigma_hi >= sigma_lo * (1 - 1e-9))) return plan_to_rest_by_search(start, target, limits, out);
+    u_hi = u_lo;
+    p_hi = p_lo;
+    sigma_hi = sigma_lo;
+  }
+  double u = 0, p = 0, cruise_s = 0;
+  bool hi_known = false;
+  const auto cruise = [&] {
+    const double X_hi = first_change(m, u_hi, l).x + second_change(p_hi, l).x;
+    hi_known = true;
+    if (Y < X_hi) return false;
+    u = u_hi;
+    p = p_hi;
+    cruise_s = (Y - X_hi) / (J * p_hi * p_hi);  // at w = p^2 / J
+    return true;
+  };
+  // Guess from the leading term of the distance without holds (exact at rest): X ~ sigma^3 / 4.
+  const double guess = approx_cbrt(sigma_lo * sigma_lo * sigma_lo + 4.0 * (Y - X_lo));
+  if (!(Y > X_lo)) {
+    u = u_lo;
+    p = p_lo;
+  } else if (!(guess >= sigma_hi && cruise())) {
+    double sigma = 0;
+    const auto f = [&](double x) { return peak_then_stop(m, x, l); };
+    const Solve result =
+        solve_increasing(f, Y, sigma_lo, sigma_hi, hi_known, guess, 1e-9 * sigma_hi, tolerance, &sigma);
+    if (result == Solve::kFailed || (result == Solve::kBeyondHi && !cruise())) {
+      return plan_to_rest_by_search(start, target, limits, out);
     }
-    w = std::clamp((u * u - m.c) / J, 0.0, V);
+    if (result == Solve::kRoot) {
+      u = 0.5 * (sigma + m.c / sigma);
+      p = std::max(0.0, 0.5 * (sigma - m.c / sigma));
+    }
   }
-  emit(phases, velocity_change(v0, a0, d * w, A, J, phases));
-  if (cruise_s > 0) out->phases[out->num_phases++] = {cruise_s, 0.0};
-  emit(phases, velocity_change(d * w, 0.0, 0.0, A, J, phases));
+  // 4. The phases, back in the original frame: up to the peak velocity, cruise, down to rest.
+  append_excursion(out, m.a, u, 1.0, l);
+  append(out, cruise_s, 0.0);
+  append_excursion(out, 0.0, p, -1.0, l);
+  for (int i = 0; i < out->num_phases; ++i) out->phases[i].jerk *= d;
   return ProfileStatus::kOk;
 }
+
 }  // namespace fluxvla::postprocess
 
 namespace fluxvla::postprocess {
@@ -398,15 +482,17 @@ void plan_stop(const JointState& start, const KinematicLimits& l, JerkProfile* o
   for (int i = 0; i < n; ++i) out->phases[out->num_phases++] = phases[i];
 }
 
+JointState advance(const JerkProfile& profile, ProfileStatus status, const JointState& from, double target,
+                   double t) {
+  if (status == ProfileStatus::kNonFinite) return from;
+  if (profile.duration_s() <= t) return {target, 0.0, 0.0};
+  return profile.at(t);
+}
+
 ProfileStatus step_towards(JointState* state, double target, double dt, const KinematicLimits& limits) {
   JerkProfile profile;
   const ProfileStatus status = plan_to_rest(*state, target, limits, &profile);
-  if (status == ProfileStatus::kNonFinite) return status;
-  if (profile.duration_s() <= dt) {
-    *state = {target, 0.0, 0.0};
-  } else {
-    *state = profile.at(dt);
-  }
+  *state = advance(profile, status, *state, target, dt);
   return status;
 }
 
