@@ -8,7 +8,9 @@ simulated robot (MuJoCo physics on the operator's thread), asynchronous, a reque
 `execute_steps` ticks, joint-MPC post-processing of every chunk. Reference: a Python loop at
 50 Hz that, every `execute_steps` ticks, hands the state to a worker thread running a numpy MLP of
 the same shape (3 x 256 hidden, chunk of 50 x 14), then waits for the next period with
-time.sleep. Both report |wake - scheduled tick| (jitter) and wake-to-wake periods.
+time.sleep. Both report |wake - scheduled tick| (jitter) and wake-to-wake periods. Ours runs
+three ways: sleep only (like for like with the Python loop), the default 0.2 ms busy-wait before
+each tick, and that with SCHED_FIFO priority 50 for the control thread.
 
 usage: build/venv/bin/python bench/runtime/runtime_bench.py [--duration S] [--out JSON]
 """
@@ -28,16 +30,17 @@ ARTIFACT = ROOT / "runs" / "mlp_state_aloha_transfer_cube" / "artifact"
 CONFIG = ROOT / "configs" / "runtime" / "sim_aloha_transfer_cube.yaml"
 
 
-def ours(duration, execute_steps, out_dir):
+def ours(duration, execute_steps, priority, spin, out_dir):
     out_dir.mkdir(parents=True, exist_ok=True)
     cmd = [str(FLUXVLA), "infer", str(CONFIG), "--artifact", str(ARTIFACT), "--out", str(out_dir),
-           "--duration", str(duration), "--set", f"runtime.execute_steps={execute_steps}"]
+           "--duration", str(duration), "--set", f"runtime.execute_steps={execute_steps}",
+           f"runtime.realtime_priority={priority}", f"runtime.spin_s={spin}"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
     p = json.loads((out_dir / "profile.json").read_text())
     st = p["stages"]
-    return {"command": " ".join(cmd), "ticks": p["ticks"], "missed_ticks": p["missed_ticks"],
+    return {"command": " ".join(str(c).replace(str(ROOT) + "/", "") for c in cmd), "ticks": p["ticks"], "missed_ticks": p["missed_ticks"],
             "chunks": p["schedule"]["chunks"], "stale_commands_executed": p["stale_commands_executed"],
             "jitter_p50_ms": st["tick_jitter"]["p50_ms"], "jitter_p99_ms": st["tick_jitter"]["p99_ms"],
             "jitter_max_ms": st["tick_jitter"]["max_ms"], "period_p99_ms": st["tick_period"]["p99_ms"],
@@ -105,17 +108,22 @@ def main():
                  "fluxvla train configs/mlp/mlp_state_aloha_transfer_cube.yaml")
     results = {"machine": "2-core VM (shared)", "hz": 50, "duration_s": a.duration, "cases": []}
     for s in (10, 1):
-        o = ours(a.duration, s, ROOT / "runs" / "bench_runtime" / f"s{s}")
-        r = python_loop(a.duration, s)
-        case = {"execute_steps": s, "ours": o, "python": r,
-                "jitter_p99_ratio_python_over_ours": r["jitter_p99_ms"] / max(o["jitter_p99_ms"], 1e-9)}
-        results["cases"].append(case)
-        print(f"execute_steps {s:2d}: ours jitter p50 {o['jitter_p50_ms']:.3f} p99 {o['jitter_p99_ms']:.3f} "
-              f"max {o['jitter_max_ms']:.3f} ms ({o['ticks']} ticks, {o['chunks']} chunks, missed {o['missed_ticks']}); "
-              f"python p50 {r['jitter_p50_ms']:.3f} p99 {r['jitter_p99_ms']:.3f} max {r['jitter_max_ms']:.3f} ms; "
-              f"ratio {case['jitter_p99_ratio_python_over_ours']:.2f}", flush=True)
+        # (SCHED_FIFO priority, busy-wait before each tick): sleep only as the Python loop does;
+        # the default 0.2 ms spin; the spin with SCHED_FIFO.
+        for priority, spin in ((0, 0.0), (0, 0.0002), (50, 0.0002)):
+            o = ours(a.duration, s, priority, spin, ROOT / "runs" / "bench_runtime" / f"s{s}_p{priority}_spin{spin}")
+            r = python_loop(a.duration, s)
+            case = {"execute_steps": s, "realtime_priority": priority, "spin_s": spin, "ours": o, "python": r,
+                    "jitter_p99_ratio_python_over_ours": r["jitter_p99_ms"] / max(o["jitter_p99_ms"], 1e-9)}
+            results["cases"].append(case)
+            print(f"execute_steps {s:2d} priority {priority:2d} spin {spin * 1e3:.1f} ms: ours jitter p50 {o['jitter_p50_ms']:.3f} "
+                  f"p99 {o['jitter_p99_ms']:.3f} max {o['jitter_max_ms']:.3f} ms ({o['ticks']} ticks, {o['chunks']} "
+                  f"chunks, missed {o['missed_ticks']}); python p50 {r['jitter_p50_ms']:.3f} p99 "
+                  f"{r['jitter_p99_ms']:.3f} max {r['jitter_max_ms']:.3f} ms; ratio "
+                  f"{case['jitter_p99_ratio_python_over_ours']:.2f}", flush=True)
     pathlib.Path(a.out).write_text(json.dumps(results, indent=1) + "\n")
     ok = all(c["ours"]["jitter_p99_ms"] <= 0.5 and c["ours"]["stale_commands_executed"] == 0 for c in results["cases"])
+    results["goal_met"] = ok
     print(f"wrote {a.out}; goal p99 <= 0.5 ms: {'met' if ok else 'NOT met'}")
 
 
