@@ -331,3 +331,65 @@ def test_a_mirrored_expert_needs_the_envs_physics_state(fluxvla_bin, tmp_path):
     assert proc.returncode != 0 and "reports no 'observation.privileged.qpos'" in proc.stderr, proc.stderr[-1500:]
     proc = run([fluxvla_bin, "eval", "--config", CONFIG, "--no-progress"], check=False)
     assert proc.returncode != 0 and "name an ARTIFACT, or set eval.expert" in proc.stderr
+
+
+# ---- the same policy on the runtime (issue 16) -------------------------------------------------
+RUNTIME_CONFIG = SOURCE_DIR / "configs" / "runtime" / "sim_lift_cube.yaml"
+
+
+def test_delayed_asynchronous_rollouts_are_identical_for_any_worker_count(fluxvla_bin, artifact, tmp_path):
+    sets = ["eval.inference_delay_steps=2", "eval.asynchronous=true", "eval.execute_steps=4"]
+    evaluate(fluxvla_bin, artifact, tmp_path / "w1", *sets, extra=["--workers", "1"])
+    evaluate(fluxvla_bin, artifact, tmp_path / "w2", *sets, extra=["--workers", "2"])
+    one, two = outcomes(tmp_path / "w1"), outcomes(tmp_path / "w2")
+    assert one == two
+    assert all(r["stale_rows"] == 2 * r["chunks"] or r["stale_rows"] == 2 * (r["chunks"] - 1) for r in one)
+    assert all(r["holds"] >= 2 for r in one)
+
+
+def test_infer_runs_a_deployment_against_the_realtime_simulator(fluxvla_bin, artifact, tmp_path):
+    run([fluxvla_bin, "infer", RUNTIME_CONFIG, "--artifact", artifact, "--duration", "3", "--out", tmp_path])
+    p = json.loads((tmp_path / "profile.json").read_text())
+    assert p["stop_reason"] == "duration"
+    assert 55 <= p["ticks"] <= 62  # 3 s at 20 Hz
+    assert p["stale_commands_executed"] == 0
+    assert p["schedule"]["chunks"] >= 10 and p["schedule"]["executed"] > 40
+    for stage in ("observe", "preprocess", "predict", "denormalize", "postprocess", "execute", "delay", "tick_jitter"):
+        assert p["stages"][stage]["count"] > 0, stage
+        assert p["stages"][stage]["p99_ms"] >= p["stages"][stage]["p50_ms"] >= 0, stage
+    ticks = json.loads((tmp_path / "trajectory.json").read_text())
+    assert len(ticks) == p["ticks"] - 1  # the last tick ends the run
+    sent = [t for t in ticks if t["row"] >= 0]
+    assert sent and all(len(t["command"]) == 7 and t["command"] == t["raw"] for t in sent)  # no post-processing
+    import xml.etree.ElementTree as ET
+    svg = ET.parse(tmp_path / "trajectory.svg").getroot()
+    assert svg.tag.endswith("svg") and len(list(svg.iter("{http://www.w3.org/2000/svg}path"))) + len(
+        list(svg.iter("{http://www.w3.org/2000/svg}polyline"))) >= 4
+
+
+@pytest.mark.parametrize("sets,needles", [
+    (["runtime.rtc.route=guidance_vjp"], ["runtime.rtc.route", "denoising loop"]),
+    (["runtime.bogus=1"], ["runtime.bogus"]),
+    (["runtime.execute_steps=99"], ["runtime.execute_steps", "horizon"]),
+    (["operator.task=no_such_task"], ["operator.task", "no_such_task"]),
+    (["operator.sim.camera_dropout=2"], ["operator.sim.camera_dropout"]),
+])
+def test_infer_bad_configs_fail_clearly(fluxvla_bin, artifact, tmp_path, sets, needles):
+    cmd = [fluxvla_bin, "infer", RUNTIME_CONFIG, "--artifact", artifact, "--duration", "1", "--out", tmp_path]
+    for s in sets:
+        cmd += ["--set", s]
+    proc = run(cmd, check=False)
+    assert proc.returncode == 1, proc.stderr
+    for n in needles:
+        assert n in proc.stderr, proc.stderr
+    assert not (tmp_path / "profile.json").exists()
+
+
+def test_infer_stops_on_sensor_loss_when_configured(fluxvla_bin, artifact, tmp_path):
+    run([fluxvla_bin, "infer", RUNTIME_CONFIG, "--artifact", artifact, "--duration", "20", "--out", tmp_path,
+         "--set", "runtime.on_sensor_loss=stop", "--set", "operator.sim.dropout_from_s=1",
+         "--set", "operator.sim.dropout_to_s=30"])
+    p = json.loads((tmp_path / "profile.json").read_text())
+    assert p["stop_reason"].startswith("sensor loss") and "observation.state" in p["stop_reason"]
+    assert p["wall_s"] < 3
+    assert p["stale_commands_executed"] == 0
