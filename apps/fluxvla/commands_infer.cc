@@ -57,7 +57,9 @@ struct OperatorSection {
   }
 };
 
-std::string trajectory_svg(const runtime::RunnerReport& r, int64_t dims, const std::string& title) {
+// `stages`: the report's stage summaries (RunnerReport::to_json()["stages"]).
+std::string trajectory_svg(const runtime::RunnerReport& r, const ojson& s, int64_t dims,
+                           const std::string& title) {
   std::vector<std::string> titles;
   std::vector<std::vector<Series>> panels;
   std::vector<double> limits;
@@ -80,8 +82,6 @@ std::string trajectory_svg(const runtime::RunnerReport& r, int64_t dims, const s
     panels.push_back({raw, sent, held});
     limits.push_back(0);
   }
-  const ojson report = r.to_json();
-  const ojson& s = report["stages"];
   return svg_plot(
       title, titles, panels, limits, std::nan(""),
       fmt::format("{} chunks, {} stale rows dropped, {} holds; delay p50 {:.1f} ms p99 {:.1f} ms; "
@@ -177,7 +177,9 @@ void add_infer_command(CLI::App* app) {
 
     const fs::path out = !a->out.empty() ? fs::path(a->out) : fs::path(a->artifact).parent_path() / "infer";
     fs::create_directories(out);
-    ojson profile = report.to_json();
+    ojson profile = report.to_json(/*with_trajectory=*/true);
+    const ojson trajectory = std::move(profile["trajectory"]);
+    profile.erase("trajectory");
     profile["artifact"] = a->artifact;
     profile["config"] = a->config;
     profile["operator"] = robot.info().name;
@@ -187,10 +189,10 @@ void add_infer_command(CLI::App* app) {
     for (const runtime::EpisodeOutcome& e : report.episodes) successes += e.success ? 1 : 0;
     profile["successes"] = successes;
     io::write_file_atomically(out / "profile.json", profile.dump(2) + "\n");
-    io::write_file_atomically(out / "trajectory.json", report.to_json(true)["trajectory"].dump() + "\n");
+    io::write_file_atomically(out / "trajectory.json", trajectory.dump() + "\n");
     io::write_file_atomically(
         out / "trajectory.svg",
-        trajectory_svg(report, policy.info().action_dim,
+        trajectory_svg(report, profile["stages"], policy.info().action_dim,
                        fmt::format("{} on {}", fs::path(a->artifact).parent_path().filename().string(),
                                    robot.info().name)));
     const ojson& st = profile["stages"];

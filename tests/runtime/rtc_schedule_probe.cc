@@ -91,7 +91,9 @@ int main() {
     const ScheduleStats& s = schedule.stats();
     std::cout << json{{"results", out},
                       {"stats",
-                       {{"chunks", s.chunks}, {"executed", s.executed}, {"stale_rows", s.stale_rows},
+                       {{"chunks", s.chunks},
+                        {"executed", s.executed},
+                        {"stale_rows", s.stale_rows},
                         {"underruns", s.underruns}}}}
                      .dump()
               << "\n";

@@ -41,7 +41,8 @@ TEST(SensorSync, PairsTheClosestCameraFrameWithTheState) {
 TEST(SensorSync, ReportsAMisalignedStream) {
   Streams s;
   for (int i = 0; i < 5; ++i) s.state->push(frame(1.0 + 0.05 * i, 0.0, static_cast<float>(i)));
-  for (int i = 0; i < 5; ++i) s.camera->push(frame(1.025 + 0.05 * i, 0.0, static_cast<float>(i)));  // 25 ms off
+  for (int i = 0; i < 5; ++i)
+    s.camera->push(frame(1.025 + 0.05 * i, 0.0, static_cast<float>(i)));  // 25 ms off
   Sample out;
   const SyncResult r = s.sync.sync(1.25, &out);
   EXPECT_EQ(r.problem, SyncProblem::kMisaligned);

@@ -1,5 +1,6 @@
 #include "fluxvla/eval/closed_loop.h"
 
+#include <array>
 #include <chrono>
 #include <cmath>
 
@@ -213,7 +214,7 @@ class Episode {
     std::vector<double> noop = o_.noop_action;
     if (noop.empty()) noop.assign(static_cast<size_t>(env_.info().action_dim), 0.0);
     for (int64_t s = 0; s < o_.settle_steps && !last_.done; ++s) step(noop, -1);
-    history_.clear();
+    history_count_ = 0;
     settled_steps_ = steps_;
   }
 
@@ -348,17 +349,21 @@ class Episode {
   };
 
   void record_action(const std::vector<double>& action, int64_t chunk) {
-    history_.push_back(action);
-    if (history_.size() > 4) history_.erase(history_.begin());
-    const size_t n = history_.size();
+    // The last 4 actions in a ring (no allocation once each slot has its size): back(i) is a_(k-i).
+    history_[history_count_ % history_.size()].assign(action.begin(), action.end());
+    ++history_count_;
+    const auto back = [&](size_t i) -> const std::vector<double>& {
+      return history_[(history_count_ - 1 - i) % history_.size()];
+    };
+    const size_t n = std::min(history_count_, history_.size());
     if (n >= 2 && chunk >= 0) {
       Discontinuity& d = chunk != last_chunk_ && last_chunk_ >= 0 ? boundary_ : interior_;
       double dd = 0, jj = 0;
       for (size_t j = 0; j < action.size(); ++j) {
-        const double a0 = history_[n - 1][j], a1 = history_[n - 2][j];
+        const double a0 = back(0)[j], a1 = back(1)[j];
         dd += (a0 - a1) * (a0 - a1);
         if (n >= 4) {
-          const double third = a0 - 3 * a1 + 3 * history_[n - 3][j] - history_[n - 4][j];
+          const double third = a0 - 3 * a1 + 3 * back(2)[j] - back(3)[j];
           jj += third * third;
         }
       }
@@ -407,7 +412,8 @@ class Episode {
   int64_t holds_ = 0, stale_rows_ = 0, last_chunk_ = -1;
   std::optional<Pending> pending_;
   std::vector<double> last_action_;
-  std::vector<std::vector<double>> history_;
+  std::array<std::vector<double>, 4> history_;
+  size_t history_count_ = 0;
   Discontinuity boundary_, interior_;
   EvalStep last_;
   std::string failure_;

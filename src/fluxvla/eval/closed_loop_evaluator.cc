@@ -6,6 +6,7 @@
 #include <set>
 #include <thread>
 
+#include "fluxvla/core/config_io.h"
 #include "fluxvla/core/logging.h"
 #include "fluxvla/core/text.h"
 #include "fluxvla/data/lerobot/info.h"
@@ -45,12 +46,7 @@ void ClosedLoopOptions::validate() const {
 
 namespace {
 
-ojson rtc_json(const runtime::RtcOptions& r) {
-  return {{"route", runtime::to_string(r.route)},
-          {"schedule", runtime::to_string(r.schedule)},
-          {"max_guidance_weight", r.max_guidance_weight},
-          {"prefix_steps", r.prefix_steps}};
-}
+ojson rtc_json(const runtime::RtcOptions& r) { return to_json(dump_options(r)); }
 
 std::vector<EpisodeSpec> remaining(const std::vector<EpisodeSpec>& plan,
                                    const std::vector<EpisodeResult>& done) {
