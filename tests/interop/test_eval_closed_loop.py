@@ -248,7 +248,7 @@ def test_malformed_replies_are_named_errors(fluxvla_bin, artifact, tmp_path):
     spec = msgpack.packb({"protocol": 1, "tasks": ["t"], "action_dim": 7, "control_hz": 20.0, "horizon": 5,
                           "observation": {}}, use_bin_type=True)
     cases = [
-        ([b"\xc1garbage"], "not a msgpack message"),
+        ([b"\xc1garbage"], "malformed msgpack"),
         ([msgpack.packb([1, 2])], "expected a msgpack map"),
         ([msgpack.packb({"protocol": 2})], "protocol 2"),
         ([spec, spec, msgpack.packb({"observation": {"observation.state": {"__ndarray__": True, "data": b"xx"}}},

@@ -19,6 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "fluxvla/core/sample.h"
+#include "fluxvla/core/thread_pool.h"
 
 namespace fluxvla::serve {
 
@@ -36,6 +37,7 @@ nlohmann::json array_to_wire(const Array& array, const WireEncodeOptions& option
 Array array_from_wire(const nlohmann::json& value, const std::string& where);
 
 nlohmann::json sample_to_wire(const Sample& sample, const WireEncodeOptions& options = {});
-Sample sample_from_wire(const nlohmann::json& map, const std::string& where);
+// `pool` (optional): arrays (JPEG / npy payloads) decoded in parallel on it and the caller.
+Sample sample_from_wire(const nlohmann::json& map, const std::string& where, ThreadPool* pool = nullptr);
 
 }  // namespace fluxvla::serve
