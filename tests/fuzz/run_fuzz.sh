@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# Builds the Parquet reader fuzzer with clang (libFuzzer + ASan + UBSan) and runs it.
+# Builds one fuzz target with clang (libFuzzer + ASan + UBSan) and runs it.
 #
-# usage: tests/fuzz/run_parquet_fuzz.sh [SECONDS] [BUILD_DIR]
-#        tests/fuzz/run_parquet_fuzz.sh --self-test [BUILD_DIR]
+# usage: tests/fuzz/run_fuzz.sh TARGET [SECONDS] [BUILD_DIR]
+#        tests/fuzz/run_fuzz.sh TARGET --self-test [BUILD_DIR]
+#   TARGET     parquet_reader (the Parquet reader) | serve_request (the policy server's request
+#              decoding); TARGET_fuzz.cc here, seed corpus in corpus/<corpus dir>/
 #   SECONDS    how long to fuzz (default 60)
 #   BUILD_DIR  where to build (default build/fuzz)
 # Exit 0: no crash found; 1: a crash, leak, escaped exception, timeout or out-of-memory (the
@@ -14,10 +16,32 @@
 #
 # --self-test runs the already-built fuzzer (built here only if missing: same sources, same
 # flags) briefly with each bug planted by the target (FLUXVLA_FUZZ_PLANT, see
-# parquet_reader_fuzz.cc) and fails unless each run exits 1 with the expected report, and a run
+# fuzz_plant.h) and fails unless each run exits 1 with the expected report, and a run
 # without a plant exits 0. About 2 s.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
+target=${1:?usage: run_fuzz.sh TARGET [SECONDS|--self-test] [BUILD_DIR]}
+shift
+case "$target" in
+  parquet_reader)
+    corpus_dir=parquet
+    self_test_seed=seed_dict_v1.parquet
+    sources=("$root"/src/fluxvla/io/parquet/{compression,encoding,metadata,reader,schema,thrift_compact}.cc
+             "$root"/src/fluxvla/core/{array,check,dtype,text}.cc)
+    libs=(-lsnappy -lzstd -lz -lfmt)
+    max_len=65536 ;;
+  serve_request)
+    corpus_dir=serve_request
+    self_test_seed=v1_predict.msgpack
+    sources=("$root"/src/fluxvla/serve/{protocol,wire_codec}.cc
+             "$root"/src/fluxvla/io/{npy,jpeg,mapped_file,atomic_file_writer}.cc
+             "$root"/src/fluxvla/runtime/policy.cc
+             "$root"/src/fluxvla/core/{array,check,dtype,text,sample,logging,thread_pool}.cc)
+    libs=(-lturbojpeg -lspdlog -lfmt)
+    max_len=65536 ;;
+  *) echo "run_fuzz.sh: unknown target '$target' (parquet_reader | serve_request)"; exit 2 ;;
+esac
+sources=("$root/tests/fuzz/${target}_fuzz.cc" "${sources[@]}")
 if [ "${1:-}" = "--self-test" ]; then
   self_test=1
   out=${2:-$root/build/fuzz}
@@ -30,15 +54,12 @@ cxx=$(command -v clang++-14 || command -v clang++ || true)
 if [ -z "$cxx" ]; then
   echo "clang++ not found: install clang-14 and libclang-rt-14-dev (scripts/bootstrap does)"; exit 77
 fi
-mkdir -p "$out/corpus"
-bin="$out/parquet_reader_fuzz"
-sources=(
-  "$root/tests/fuzz/parquet_reader_fuzz.cc"
-  "$root"/src/fluxvla/io/parquet/{compression,encoding,metadata,reader,schema,thrift_compact}.cc
-  "$root"/src/fluxvla/core/{array,check,dtype,text}.cc
-)
+out=$(mkdir -p "$out" && cd "$out" && pwd)
+bin="$out/${target}_fuzz"
+corpus="$out/corpus_$target"
+mkdir -p "$corpus"
 # Every run, fuzzing or self-test, uses these flags (see the exit codes above).
-fuzz_flags=(-error_exitcode=1 -timeout_exitcode=1 -rss_limit_mb=2048 -max_len=65536 -timeout=10)
+fuzz_flags=(-error_exitcode=1 -timeout_exitcode=1 -rss_limit_mb=2048 -max_len=$max_len -timeout=10)
 export ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=1
 
 build() {
@@ -46,11 +67,11 @@ build() {
   if [ ! -x "$bin" ] || [ "$newest" -nt "$bin" ]; then
     echo "building $bin"
     if ! "$cxx" -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
-        -I"$root/src" "${sources[@]}" -lsnappy -lzstd -lz -lfmt -o "$bin.tmp" 2>"$out/build.log"; then
-      if grep -q "fuzzer" "$out/build.log"; then
-        echo "libFuzzer runtime missing (libclang-rt-14-dev):"; tail -3 "$out/build.log"; exit 77
+        -I"$root/src" "${sources[@]}" "${libs[@]}" -o "$bin.tmp" 2>"$out/build_$target.log"; then
+      if grep -q "fuzzer" "$out/build_$target.log"; then
+        echo "libFuzzer runtime missing (libclang-rt-14-dev):"; tail -3 "$out/build_$target.log"; exit 77
       fi
-      cat "$out/build.log"; exit 1
+      cat "$out/build_$target.log"; exit 1
     fi
     mv "$bin.tmp" "$bin"
   fi
@@ -62,7 +83,7 @@ run_plant() {
   local plant=$1 want=$2 needle=$3 scratch rc=0
   scratch=$(mktemp -d)
   mkdir "$scratch/corpus"
-  cp "$root"/tests/fuzz/corpus/parquet/seed_dict_v1.parquet "$scratch/corpus/"
+  cp "$root/tests/fuzz/corpus/$corpus_dir/$self_test_seed" "$scratch/corpus/"
   FLUXVLA_FUZZ_PLANT=$plant "$bin" "${fuzz_flags[@]}" -runs=200 -artifact_prefix="$scratch/" \
     "$scratch/corpus" >"$scratch/log" 2>&1 || rc=$?
   local ok=1
@@ -78,7 +99,7 @@ run_plant() {
   [ "$ok" = 1 ]
 }
 
-exec 9>"$out/.build.lock"
+exec 9>"$out/.build_$target.lock"
 flock 9
 build
 flock -u 9
@@ -91,7 +112,7 @@ if [ "$self_test" = 1 ]; then
   exit $status
 fi
 
-cp -n "$root"/tests/fuzz/corpus/parquet/* "$out/corpus/" 2>/dev/null || true
-echo "fuzzing the Parquet reader for ${seconds}s (corpus $out/corpus)"
+cp -n "$root/tests/fuzz/corpus/$corpus_dir"/* "$corpus/" 2>/dev/null || true
+echo "fuzzing $target for ${seconds}s (corpus $corpus)"
 cd "$out"
-"$bin" "${fuzz_flags[@]}" -max_total_time="$seconds" -print_final_stats=1 corpus 2>&1 | tail -15
+"$bin" "${fuzz_flags[@]}" -max_total_time="$seconds" -print_final_stats=1 "$corpus" 2>&1 | tail -15
