@@ -15,7 +15,16 @@ namespace fluxvla::serve {
 struct RequestClientOptions {
   int timeout_ms = 30000;  // per try, send and receive
   int retries = 3;         // tries in all (>= 1)
+  // CURVE (Z85 keys, curve.h): all three or none.
+  std::string server_public_key;
+  std::string client_public_key;
+  std::string client_secret_key;
 };
+
+// `base` with CURVE keys read from files (curve.h): the server's public key file and this client's
+// secret key file, both or neither (ConfigError naming --server-key / --client-key otherwise).
+RequestClientOptions with_curve_key_files(RequestClientOptions base, const std::string& server_public_file,
+                                          const std::string& client_secret_file);
 
 class RequestClient {
  public:
@@ -27,6 +36,7 @@ class RequestClient {
   std::string request(std::string_view payload);
   const std::string& endpoint() const { return endpoint_; }
   int64_t reconnects() const { return reconnects_; }
+  const RequestClientOptions& options() const { return options_; }
 
  private:
   void connect();
