@@ -14,13 +14,16 @@ void add_registry_command(CLI::App* app);
 void add_io_command(CLI::App* app);
 void add_postprocess_command(CLI::App* app);
 void add_sim_command(CLI::App* app);
+// commands_serve.cc: `serve` (keygen / status everywhere; ARTIFACT with libtorch) and `predict`.
+void add_serve_command(CLI::App* app);
+void add_predict_command(CLI::App* app);
 // `datagen sim`, attached by add_datagen_command (commands_sim.cc).
 void add_datagen_sim_command(CLI::App* datagen);
 // libtorch layers (FLUXVLA_WITH_TORCH): commands_train.cc
 void add_train_command(CLI::App* app);
 void add_eval_command(CLI::App* app);
 void add_artifact_command(CLI::App* app);
-// commands_infer.cc (the local policy needs libtorch)
+// commands_infer.cc (everywhere: --remote; --artifact needs libtorch)
 void add_infer_command(CLI::App* app);
 
 }  // namespace fluxvla::app

@@ -40,12 +40,14 @@ int main(int argc, char** argv) {
   fluxvla::app::add_io_command(&app);
   fluxvla::app::add_postprocess_command(&app);
   fluxvla::app::add_sim_command(&app);
+  fluxvla::app::add_serve_command(&app);
+  fluxvla::app::add_predict_command(&app);
 #ifdef FLUXVLA_WITH_TORCH
   fluxvla::app::add_train_command(&app);
   fluxvla::app::add_eval_command(&app);
   fluxvla::app::add_artifact_command(&app);
-  fluxvla::app::add_infer_command(&app);
 #endif
+  fluxvla::app::add_infer_command(&app);
 
   try {
     app.parse(argc, argv);

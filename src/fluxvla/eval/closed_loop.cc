@@ -68,21 +68,36 @@ ClosedLoopPolicy::ClosedLoopPolicy(const Registry& registry, train::Policy polic
 
 void ClosedLoopPolicy::reset() { adapter_->reset(); }
 
-std::pair<int, int> ClosedLoopPolicy::camera_size() const {
+std::optional<double> ClosedLoopPolicy::training_fps() const {
+  const std::optional<data::lerobot::DatasetInfo> info = training_dataset_info();
+  if (info) return static_cast<double>(info->fps);
+  return std::nullopt;
+}
+
+std::optional<data::lerobot::DatasetInfo> ClosedLoopPolicy::training_dataset_info() const {
   const ConfigValue* data = policy_.config.find("data");
   const ConfigValue* ds = data ? data->find("dataset") : nullptr;
   const ConfigValue* root = ds ? ds->find("root") : nullptr;
-  if (root && root->is_string() && !policy_.env.cameras.empty()) {
+  if (root == nullptr || !root->is_string()) return std::nullopt;
+  try {
+    return data::lerobot::DatasetInfo::load(root->as_string());
+  } catch (const Error&) {
+    return std::nullopt;  // moved or deleted since training
+  }
+}
+
+std::pair<int, int> ClosedLoopPolicy::camera_size() const {
+  if (const std::optional<data::lerobot::DatasetInfo> info = training_dataset_info();
+      info && !policy_.env.cameras.empty()) {
     try {
-      const data::lerobot::DatasetInfo info = data::lerobot::DatasetInfo::load(root->as_string());
-      const data::lerobot::FeatureSpec& f = info.feature(policy_.env.cameras.front());
+      const data::lerobot::FeatureSpec& f = info->feature(policy_.env.cameras.front());
       if (f.shape.size() == 3) {
         const int64_t h = f.channels_first ? f.shape[1] : f.shape[0],
                       w = f.channels_first ? f.shape[2] : f.shape[1];
         return {static_cast<int>(w), static_cast<int>(h)};
       }
     } catch (const Error&) {
-      // moved or deleted since training: the model's input size is used
+      // the camera is not a feature of that dataset: the model's input size is used
     }
   }
   if (policy_.env.image_width > 0)

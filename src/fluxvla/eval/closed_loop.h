@@ -30,6 +30,7 @@
 
 #include "fluxvla/core/registry.h"
 #include "fluxvla/core/sample.h"
+#include "fluxvla/data/lerobot/info.h"
 #include "fluxvla/data/pipeline/collator.h"
 #include "fluxvla/data/pipeline/online_adapter.h"
 #include "fluxvla/eval/embodiment.h"
@@ -74,12 +75,15 @@ class ClosedLoopPolicy final : public ActionSource {
   // [width, height] cameras should render at: the training dataset's frames (when its
   // meta/info.json is still readable), else the model's input size, else 224 x 224.
   std::pair<int, int> camera_size() const;
+  // The training dataset's fps (nullopt when its meta/info.json is no longer readable).
+  std::optional<double> training_fps() const;
   int64_t stats_dim(const std::string& key) const override;
 
  private:
   train::Policy policy_;
   std::unique_ptr<data::OnlineAdapter> adapter_;
   std::shared_ptr<const data::Collator> collator_;
+  std::optional<data::lerobot::DatasetInfo> training_dataset_info() const;
   models::PredictOptions predict_;
   runtime::PolicyInfo info_;
 };
