@@ -2,6 +2,9 @@
 // the callback runs when it is selected. Errors propagate as fluxvla::Error to main().
 #pragma once
 
+#include <cstdint>
+#include <string>
+
 #include <CLI/CLI.hpp>
 
 namespace fluxvla::app {
@@ -14,9 +17,17 @@ void add_registry_command(CLI::App* app);
 void add_io_command(CLI::App* app);
 void add_postprocess_command(CLI::App* app);
 void add_sim_command(CLI::App* app);
-// commands_serve.cc: `serve` (keygen / status everywhere; ARTIFACT with libtorch) and `predict`.
+// commands_serve.cc: `serve` (keygen / status everywhere; ARTIFACT with libtorch).
 void add_serve_command(CLI::App* app);
-void add_predict_command(CLI::App* app);
+// `artifact predict --observation` (commands_serve.cc, libtorch): one local prediction of a
+// wire-format observation, written as .npy.
+struct WireObservationPrediction {
+  std::string artifact, observation, out = "actions.npy", model_out;
+  uint64_t seed = 0;
+  double fps = 0;
+  int64_t denoising_steps = 0;
+};
+void predict_wire_observation(const WireObservationPrediction& p);
 // `datagen sim`, attached by add_datagen_command (commands_sim.cc).
 void add_datagen_sim_command(CLI::App* datagen);
 // libtorch layers (FLUXVLA_WITH_TORCH): commands_train.cc

@@ -1,7 +1,7 @@
 // `fluxvla serve ARTIFACT` (a PolicyServer over the artifact's policy, docs/serving.md),
 // `fluxvla serve keygen` (CURVE key pairs), `fluxvla serve status ENDPOINT` (get_status /
-// get_metadata as JSON) and `fluxvla predict ARTIFACT --observation FILE` (one local prediction
-// of a wire-format observation: the reference a served answer is compared with).
+// get_metadata as JSON), and `fluxvla artifact predict ARTIFACT --observation FILE`'s body (one
+// local prediction of a wire-format observation: the reference a served answer is compared with).
 // keygen and status need no libtorch; serving and predicting an artifact do.
 #include <csignal>
 #include <cstdio>
@@ -213,49 +213,6 @@ void add_serve_artifact(CLI::App* serve) {
   });
 }
 
-void add_predict_command_impl(CLI::App* app) {
-  struct Args {
-    std::string artifact, observation, out = "actions.npy", model_out;
-    uint64_t seed = 0;
-    double fps = 0;
-    int64_t denoising_steps = 0;
-    int threads = 1;
-  };
-  auto a = std::make_shared<Args>();
-  auto* predict = app->add_subcommand(
-      "predict",
-      "One local prediction: the observation in FILE (a msgpack map in the wire format of docs/serving.md,\n"
-      "the bytes a v1 client sends as obs_data) through the artifact's policy; writes the robot-space chunk\n"
-      "float32 [H, D] as .npy. The same observation served (fluxvla serve) gives the same chunk.");
-  predict->add_option("artifact", a->artifact, "Artifact folder")->required()->check(CLI::ExistingDirectory);
-  predict->add_option("--observation", a->observation, "msgpack observation map")
-      ->required()
-      ->check(CLI::ExistingFile);
-  predict->add_option("--out", a->out, "Output .npy (robot units)")->capture_default_str();
-  predict->add_option("--model-out", a->model_out, "Also write the model-space chunk [H, D_m] here");
-  predict->add_option("--seed", a->seed, "Sampling noise seed")->capture_default_str();
-  predict->add_option("--fps", a->fps, "Observation rate (0: the training dataset's)")
-      ->check(CLI::NonNegativeNumber);
-  predict->add_option("--denoising-steps", a->denoising_steps, "Flow-matching Euler steps (0: the model's)")
-      ->check(CLI::NonNegativeNumber);
-  predict->add_option("--threads", a->threads, "libtorch compute threads")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
-  predict->callback([a] {
-    const ArtifactPolicy artifact(a->artifact, a->fps, a->denoising_steps, a->threads);
-    const std::unique_ptr<eval::ClosedLoopPolicy> policy = artifact.make(artifact.fps);
-    const Sample obs = serve::sample_from_wire(
-        serve::decode_message(read_bytes(a->observation), a->observation), a->observation);
-    runtime::PolicyRequest request;
-    request.noise_seed = a->seed;
-    const runtime::PolicyOutput out = policy->predict(obs, request);
-    if (out.actions.numel() == 0)
-      throw Error(fmt::format("{}: the policy gave up on this observation", a->observation));
-    io::write_npy(a->out, out.actions);
-    if (!a->model_out.empty()) io::write_npy(a->model_out, out.model_actions);
-    std::printf("wrote %s: %s\n", a->out.c_str(), out.actions.describe().c_str());
-  });
-}
 #endif
 
 }  // namespace
@@ -276,12 +233,21 @@ void add_serve_command(CLI::App* app) {
 #endif
 }
 
-void add_predict_command(CLI::App* app) {
 #ifdef FLUXVLA_WITH_TORCH
-  add_predict_command_impl(app);
-#else
-  (void)app;
-#endif
+void predict_wire_observation(const WireObservationPrediction& p) {
+  const ArtifactPolicy artifact(p.artifact, p.fps, p.denoising_steps, /*threads=*/1);
+  const std::unique_ptr<eval::ClosedLoopPolicy> policy = artifact.make(artifact.fps);
+  const Sample obs =
+      serve::sample_from_wire(serve::decode_message(read_bytes(p.observation), p.observation), p.observation);
+  runtime::PolicyRequest request;
+  request.noise_seed = p.seed;
+  const runtime::PolicyOutput out = policy->predict(obs, request);
+  if (out.actions.numel() == 0)
+    throw Error(fmt::format("{}: the policy gave up on this observation", p.observation));
+  io::write_npy(p.out, out.actions);
+  if (!p.model_out.empty()) io::write_npy(p.model_out, out.model_actions);
+  std::printf("wrote %s: %s\n", p.out.c_str(), out.actions.describe().c_str());
 }
+#endif
 
 }  // namespace fluxvla::app

@@ -270,19 +270,44 @@ void add_artifact_command(CLI::App* app) {
   struct PredictArgs {
     std::string artifact, dataset;
     int64_t episode = 0, frame = 0;
+    WireObservationPrediction wire;
   };
   auto pa = std::make_shared<PredictArgs>();
   auto* predict = artifact->add_subcommand(
       "predict",
-      "The inference path on recorded frames: rebuild the policy from the artifact alone, feed frames "
-      "0..FRAME\n"
+      "The inference path, from the artifact alone. On recorded frames (--dataset): feed frames 0..FRAME\n"
       "of EPISODE of a LeRobot dataset as live observations (OnlineAdapter: the artifact's windows and\n"
-      "transforms), predict at FRAME and print the robot-space action chunk as JSON.");
-  predict->add_option("artifact", pa->artifact, "Artifact folder")->required();
-  predict->add_option("--dataset", pa->dataset, "LeRobot dataset root")->required();
+      "transforms), predict at FRAME and print the robot-space action chunk as JSON. On one wire-format\n"
+      "observation (--observation OBS.msgpack: the bytes a v1 serving client sends as obs_data,\n"
+      "docs/serving.md): write the robot-space chunk float32 [H, D] as .npy (--out); served, the same\n"
+      "observation gives the same chunk.");
+  predict->add_option("artifact", pa->artifact, "Artifact folder")->required()->check(CLI::ExistingDirectory);
+  auto* dataset_opt = predict->add_option("--dataset", pa->dataset, "LeRobot dataset root");
   predict->add_option("--episode", pa->episode, "Episode index")->capture_default_str();
   predict->add_option("--frame", pa->frame, "Frame to predict at")->capture_default_str();
+  auto* obs_opt =
+      predict->add_option("--observation", pa->wire.observation, "msgpack observation map (wire format)")
+          ->check(CLI::ExistingFile)
+          ->excludes(dataset_opt);
+  predict->add_option("--out", pa->wire.out, "--observation: output .npy (robot units)")
+      ->capture_default_str();
+  predict->add_option("--model-out", pa->wire.model_out,
+                      "--observation: also the model-space chunk [H, D_m]");
+  predict->add_option("--seed", pa->wire.seed, "--observation: sampling noise seed")->capture_default_str();
+  predict->add_option("--fps", pa->wire.fps, "--observation: observation rate (0: the training dataset's)")
+      ->check(CLI::NonNegativeNumber);
+  predict
+      ->add_option("--denoising-steps", pa->wire.denoising_steps,
+                   "Flow-matching Euler steps (0: the model's)")
+      ->check(CLI::NonNegativeNumber);
+  (void)obs_opt;
   predict->callback([pa] {
+    if (!pa->wire.observation.empty()) {
+      pa->wire.artifact = pa->artifact;
+      predict_wire_observation(pa->wire);
+      return;
+    }
+    if (pa->dataset.empty()) throw CLI::RequiredError("--dataset or --observation");
     Registry registry;
     register_all_modules(&registry);
     train::Policy policy = train::load_policy(registry, pa->artifact);

@@ -41,7 +41,6 @@ int main(int argc, char** argv) {
   fluxvla::app::add_postprocess_command(&app);
   fluxvla::app::add_sim_command(&app);
   fluxvla::app::add_serve_command(&app);
-  fluxvla::app::add_predict_command(&app);
 #ifdef FLUXVLA_WITH_TORCH
   fluxvla::app::add_train_command(&app);
   fluxvla::app::add_eval_command(&app);

@@ -5,7 +5,7 @@ The artifact is a camera MlpPolicy (agent view + wrist, 32 x 32, plus the robot 
 for 30 steps on 3 scripted-expert demos of lift_cube in the module fixture (a few seconds).
 
 Checked: a version-1 predict_action decodes to float32 [1, H, D] bitwise equal to
-`fluxvla predict` on the same obs_data bytes with seed 0 (the first answer after a reset);
+`fluxvla artifact predict` on the same obs_data bytes with seed 0 (the first answer after a reset);
 ping, reset, get_status and get_metadata against the artifact's manifest; version-2 ids,
 sessions, noise seeds and timing; every documented error code for malformed requests with the
 server answering ping afterwards; tiny deadlines under concurrent DEALER load; 16 concurrent
@@ -14,7 +14,7 @@ SIGKILL + restart on the same port; `fluxvla infer --remote`; CURVE (allowed key
 no CURVE, the non-loopback bind refusal, kill's permission).
 
 Where the test depends on a name docs/serving.md does not pin down, the test says so:
-`fluxvla predict` (--observation, --seed, --out), `fluxvla infer --remote` replacing --artifact,
+`fluxvla artifact predict` (--observation, --seed, --out), `fluxvla infer --remote` replacing --artifact,
 `fluxvla serve --max-message-mb / --allow-kill / --secret-key / --allow`, `fluxvla serve keygen`,
 `fluxvla serve status`.
 """
@@ -247,11 +247,11 @@ def client(server):
 
 
 def predict_locally(run_fluxvla, artifact, obs_data, tmp_path, seed=0):
-    """`fluxvla predict ARTIFACT --observation OBS.msgpack --seed S --out actions.npy` (option names
+    """`fluxvla artifact predict ARTIFACT --observation OBS.msgpack --seed S --out actions.npy` (option names
     from the lead's brief; docs/serving.md only names `--observation OBS --seed 0`)."""
     obs_path, out = tmp_path / f"obs-{seed}.msgpack", tmp_path / f"actions-{seed}.npy"
     obs_path.write_bytes(obs_data)
-    run_fluxvla("predict", artifact, "--observation", obs_path, "--seed", seed, "--out", out)
+    run_fluxvla("artifact", "predict", artifact, "--observation", obs_path, "--seed", seed, "--out", out)
     return np.load(out, allow_pickle=False)
 
 

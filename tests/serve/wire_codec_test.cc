@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/io/npy.h"
 #include "fluxvla/serve/request_client.h"
 #include "fluxvla/serve/wire_codec.h"
 #include "test_support.h"
@@ -115,8 +116,12 @@ TEST(WireCodec, MalformedMessagesAreNamedErrors) {
   const json bad_npy = {{"__ndarray__", true}, {"data", json::binary({1, 2, 3})}};
   FLUXVLA_EXPECT_THROW_WITH(sample_from_wire({{"observation.state", bad_npy}}, "reply"), FormatError,
                             "reply['observation.state']");
-  FLUXVLA_EXPECT_THROW_WITH(array_from_wire({{"__ndarray__", true}, {"data", "text"}}, "k"), FormatError,
+  FLUXVLA_EXPECT_THROW_WITH(array_from_wire({{"__ndarray__", true}, {"data", 5}}, "k"), FormatError,
                             "k: 'data' must be msgpack bin");
+  // msgpack-python < 1.0 sends bytes as raw str: read as the same bytes.
+  const std::string npy = io::encode_npy(Array::from_vector<float>({1, 2}, {2}));
+  EXPECT_TRUE(array_from_wire({{"__ndarray__", true}, {"data", npy}}, "k")
+                  .equals(Array::from_vector<float>({1, 2}, {2})));
   FLUXVLA_EXPECT_THROW_WITH(array_from_wire({{"shape", 3}}, "k"), FormatError,
                             "without __ndarray__ or __jpeg__");
   FLUXVLA_EXPECT_THROW_WITH(sample_from_wire({{"x", json::array({1})}}, "m"), FormatError, "m['x']",

@@ -195,11 +195,16 @@ PredictRequest parse_predict(const Envelope& env, ThreadPool* pool) {
     if (env.header.version == 1) {
       const json* obs = field(env.data, "obs_data");
       if (obs == nullptr) bad_request("data.obs_data: required (msgpack bytes of the observation map)");
-      if (!obs->is_binary())
+      std::string_view bytes;  // bin, or raw str from msgpack-python < 1.0 (use_bin_type=False)
+      if (obs->is_binary()) {
+        const auto& b = obs->get_binary();
+        bytes = std::string_view(reinterpret_cast<const char*>(b.data()), b.size());
+      } else if (obs->is_string()) {
+        bytes = obs->get_ref<const std::string&>();
+      } else {
         bad_request(fmt::format("data.obs_data: expected msgpack bytes, got {}", obs->type_name()));
-      const auto& b = obs->get_binary();
-      const json map = decode_message(std::string_view(reinterpret_cast<const char*>(b.data()), b.size()),
-                                      "data.obs_data");
+      }
+      const json map = decode_message(bytes, "data.obs_data");
       req.observation = sample_from_wire(map, "data.obs_data", pool);
       if (const json* k = field(env.data, "unnorm_key"); k != nullptr && !k->is_null())
         req.unnorm_key = string_field(*k, "data.unnorm_key");

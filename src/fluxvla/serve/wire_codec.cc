@@ -167,6 +167,11 @@ json binary(const std::string& bytes) {
 }
 std::span<const uint8_t> payload(const json& value, const std::string& where) {
   const auto it = value.find("data");
+  // msgpack-python before 1.0 (use_bin_type=False) sends bytes as raw str: accepted as bytes.
+  if (it != value.end() && it->is_string()) {
+    const std::string& s = it->get_ref<const std::string&>();
+    return {reinterpret_cast<const uint8_t*>(s.data()), s.size()};
+  }
   if (it == value.end() || !it->is_binary())
     throw FormatError(fmt::format("{}: 'data' must be msgpack bin (bytes)", where));
   const auto& b = it->get_binary();
