@@ -13,6 +13,7 @@ from conftest import BUILD_DIR
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 av = pytest.importorskip("av")
+pd = pytest.importorskip("pandas")
 
 EPISODES = 3
 FPS = 30
@@ -116,8 +117,13 @@ def test_recorded_dataset_follows_the_spec(tmp_path, write_tool, version):
             img = s["stats"]["observation.images.top"]
             assert np.array(img["mean"]).shape == (3, 1, 1)
     else:
-        tasks = pq.read_table(root / "meta/tasks.parquet").to_pylist()
-        assert tasks == [{"task": "pick the cube", "task_index": 0}, {"task": "place the cube", "task_index": 1}]
+        # As LeRobot reads it: pandas, the task strings in the index (a sample's task is
+        # tasks.iloc[task_index].name), task_index the one column.
+        tasks = pd.read_parquet(root / "meta/tasks.parquet")
+        assert list(tasks.columns) == ["task_index"]
+        assert list(tasks.index) == ["pick the cube", "place the cube"]
+        assert [tasks.iloc[i].name for i in (0, 1)] == ["pick the cube", "place the cube"]
+        assert list(tasks["task_index"]) == [0, 1]
         eps = pq.read_table(root / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
         for e, row in enumerate(eps):
             assert row["tasks"] == ["pick the cube" if e % 2 == 0 else "place the cube"]

@@ -11,6 +11,7 @@
 
 #include "fluxvla/core/error.h"
 #include "fluxvla/core/logging.h"
+#include "fluxvla/core/version.h"
 #include "fluxvla/io/atomic_file_writer.h"
 #include "fluxvla/io/parquet/reader.h"
 #include "fluxvla/io/parquet/writer.h"
@@ -1008,17 +1009,42 @@ void write_v21_tables(const fs::path& meta, const std::vector<std::string>& task
   write_text(meta / "episodes_stats.jsonl", stats);
 }
 
-// v3.0's meta/tasks.parquet: task, task_index.
+// v3.0's meta/tasks.parquet as LeRobot writes it (pandas DataFrame.to_parquet of a frame indexed by
+// the task strings): columns task_index, __index_level_0__ and the `pandas` schema metadata naming
+// __index_level_0__ as the index. LeRobot reads a sample's task as tasks.iloc[task_index].name,
+// i.e. from that index: a plain `task` column reads back as the row number (0, 1, ...).
 void write_tasks_parquet(const fs::path& path, const std::vector<std::string>& tasks) {
-  std::vector<ColumnSpec> specs = {{"task", ColumnSpec::Kind::kString},
-                                   {"task_index", ColumnSpec::Kind::kScalar, DType::kInt64}};
+  std::vector<ColumnSpec> specs = {{"task_index", ColumnSpec::Kind::kScalar, DType::kInt64},
+                                   {"__index_level_0__", ColumnSpec::Kind::kString}};
   ColumnInput names, indices;
   names.strings = tasks;
   std::vector<int64_t> idx(tasks.size());
   for (size_t t = 0; t < idx.size(); ++t) idx[t] = static_cast<int64_t>(t);
   indices.values = Array::from_vector(idx, {static_cast<int64_t>(idx.size())});
-  io::parquet::ParquetWriter writer(path.string(), specs);
-  writer.write_row_group({names, indices});
+  const nlohmann::json pandas = {{"index_columns", {"__index_level_0__"}},
+                                 {"column_indexes",
+                                  {{{"name", nullptr},
+                                    {"field_name", nullptr},
+                                    {"pandas_type", "unicode"},
+                                    {"numpy_type", "object"},
+                                    {"metadata", {{"encoding", "UTF-8"}}}}}},
+                                 {"columns",
+                                  {{{"name", "task_index"},
+                                    {"field_name", "task_index"},
+                                    {"pandas_type", "int64"},
+                                    {"numpy_type", "int64"},
+                                    {"metadata", nullptr}},
+                                   {{"name", nullptr},
+                                    {"field_name", "__index_level_0__"},
+                                    {"pandas_type", "unicode"},
+                                    {"numpy_type", "object"},
+                                    {"metadata", nullptr}}}},
+                                 {"creator", {{"library", "fluxvla"}, {"version", engine_version()}}},
+                                 {"pandas_version", "2.3.3"}};
+  io::parquet::WriterOptions options;
+  options.key_value_metadata.push_back({"pandas", pandas.dump()});
+  io::parquet::ParquetWriter writer(path.string(), specs, options);
+  writer.write_row_group({indices, names});
   writer.close();
 }
 
