@@ -145,15 +145,38 @@ extern "C" void stop_serving(int) {
   if (g_server != nullptr) g_server->stop();
 }
 
+struct ServeArgs {
+  std::string artifact, secret_key, allow;
+  serve::PolicyServerOptions o;
+  double max_message_mb = 16, fps = 0;
+  int64_t denoising_steps = 0;
+  int threads = 1;
+};
+
+// Loads the artifact and the keys, then serves until Ctrl-C, SIGTERM or an authorized kill.
+void run_server(const ServeArgs& a) {
+  auto policy = std::make_shared<ArtifactPolicy>(a.artifact, a.fps, a.denoising_steps, a.threads);
+  serve::PolicyServerOptions o = a.o;
+  o.max_message_bytes = static_cast<int64_t>(a.max_message_mb * (1 << 20));
+  if (!a.secret_key.empty()) o.secret_key = serve::read_curve_key(a.secret_key);
+  if (!a.allow.empty()) o.allowed_client_keys = serve::read_curve_allow_list(a.allow);
+  o.metadata = policy->metadata();
+  serve::PolicyServer server([policy] { return policy->make(policy->fps); }, o);
+  g_server = &server;
+  std::signal(SIGINT, stop_serving);
+  std::signal(SIGTERM, stop_serving);
+  std::printf("serving %s on %s\n", a.artifact.c_str(), server.endpoint().c_str());
+  std::fflush(stdout);
+  server.run();
+  g_server = nullptr;
+  const json s = server.status();
+  std::printf("stopped after %.1f s: %llu requests, %llu predictions\n", s["uptime_s"].get<double>(),
+              static_cast<unsigned long long>(s["total_requests"].get<uint64_t>()),
+              static_cast<unsigned long long>(s["predictions"].get<uint64_t>()));
+}
+
 void add_serve_artifact(CLI::App* serve) {
-  struct Args {
-    std::string artifact, secret_key, allow;
-    serve::PolicyServerOptions o;
-    double max_message_mb = 16, fps = 0;
-    int64_t denoising_steps = 0;
-    int threads = 1;
-  };
-  auto a = std::make_shared<Args>();
+  auto a = std::make_shared<ServeArgs>();
   serve->add_option("artifact", a->artifact, "Artifact folder (runs/<name>/artifact)")
       ->check(CLI::ExistingDirectory);
   serve->add_option("--bind", a->o.bind, "ZeroMQ endpoint to bind (non-loopback needs --secret-key)")
@@ -192,24 +215,7 @@ void add_serve_artifact(CLI::App* serve) {
   serve->callback([a, serve] {
     if (!serve->get_subcommands().empty()) return;  // keygen / status ran
     if (a->artifact.empty()) throw CLI::RequiredError("artifact");
-    auto policy = std::make_shared<ArtifactPolicy>(a->artifact, a->fps, a->denoising_steps, a->threads);
-    serve::PolicyServerOptions o = a->o;
-    o.max_message_bytes = static_cast<int64_t>(a->max_message_mb * (1 << 20));
-    if (!a->secret_key.empty()) o.secret_key = serve::read_curve_key(a->secret_key);
-    if (!a->allow.empty()) o.allowed_client_keys = serve::read_curve_allow_list(a->allow);
-    o.metadata = policy->metadata();
-    serve::PolicyServer server([policy] { return policy->make(policy->fps); }, o);
-    g_server = &server;
-    std::signal(SIGINT, stop_serving);
-    std::signal(SIGTERM, stop_serving);
-    std::printf("serving %s on %s\n", a->artifact.c_str(), server.endpoint().c_str());
-    std::fflush(stdout);
-    server.run();
-    g_server = nullptr;
-    const json s = server.status();
-    std::printf("stopped after %.1f s: %llu requests, %llu predictions\n", s["uptime_s"].get<double>(),
-                static_cast<unsigned long long>(s["total_requests"].get<uint64_t>()),
-                static_cast<unsigned long long>(s["predictions"].get<uint64_t>()));
+    run_server(*a);
   });
 }
 

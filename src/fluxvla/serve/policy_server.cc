@@ -256,67 +256,71 @@ struct PolicyServer::Impl {
     return std::find(allowed.begin(), allowed.end(), std::string(user)) != allowed.end();
   }
 
+  // One request: size check, envelope, then answered here (control endpoints) or queued.
   void handle(std::vector<zmq::message_t>& frames) {
-    const Clock::time_point received = Clock::now();
-    const double received_unix_s = unix_now_s();
+    Job job;
+    job.received = Clock::now();
+    job.received_unix_s = unix_now_s();
     zmq::message_t& payload = frames.back();
-    std::vector<std::string> route;
-    for (size_t i = 0; i + 1 < frames.size(); ++i) route.push_back(frames[i].to_string());
+    for (size_t i = 0; i + 1 < frames.size(); ++i) job.route.push_back(frames[i].to_string());
     {
       std::lock_guard lock(stats_mu);
       ++total_requests;
     }
-    ReplyHeader header;
     if (static_cast<int64_t>(payload.size()) > opt.max_message_bytes) {
       try {  // for the reply's shape (v2: the id); the message is below ZeroMQ's hard cap
-        (void)parse_envelope(payload.to_string_view(), &header);
+        (void)parse_envelope(payload.to_string_view(), &job.header);
       } catch (const RequestError&) {
       }
-      reply_error(route, header, ErrorCode::kMessageTooLarge,
+      reply_error(job.route, job.header, ErrorCode::kMessageTooLarge,
                   fmt::format("request of {} bytes exceeds the server's limit of {} bytes (--max-message-mb)",
                               payload.size(), opt.max_message_bytes));
       return;
     }
-    Job job;
     try {
-      Envelope env = parse_envelope(payload.to_string_view(), &header);
+      const Envelope env = parse_envelope(payload.to_string_view(), &job.header);
       {
         std::lock_guard lock(stats_mu);
         ++requests_by_endpoint[to_string(env.endpoint)];
       }
-      ServerTiming timing;  // answered here: decode only
-      timing.received_unix_s = received_unix_s;
-      timing.decode_ms = ms_since(received);
-      switch (env.endpoint) {
-        case Endpoint::kPing: send(route, encode_result(header, {{"status", "ok"}}, &timing)); return;
-        case Endpoint::kGetStatus: send(route, encode_result(header, status_json(), &timing)); return;
-        case Endpoint::kGetMetadata: send(route, encode_result(header, metadata, &timing)); return;
-        case Endpoint::kKill:
-          if (!opt.allow_kill || !authenticated(payload))
-            throw RequestError(ErrorCode::kForbidden,
-                               opt.allow_kill
-                                   ? "kill needs a CURVE client on the server's allow-list"
-                                   : "kill is disabled on this server (fluxvla serve --allow-kill)");
-          log_info("serve: kill from an authenticated client; stopping");
-          send(route, encode_result(header, {{"status", "ok"}}, &timing));
-          stopping.store(true);
-          return;
-        case Endpoint::kPredictAction: job.predict = parse_predict(env, &decode_pool); break;
-        case Endpoint::kReset: break;
-      }
+      if (answer_here(job, env, payload)) return;
+      if (env.endpoint == Endpoint::kPredictAction) job.predict = parse_predict(env, &decode_pool);
       job.endpoint = env.endpoint;
-      job.session = !env.session.empty() ? "session:" + env.session : "connection:" + hex(route.front());
+      job.session = !env.session.empty() ? "session:" + env.session : "connection:" + hex(job.route.front());
       job.deadline_ms = env.deadline_ms.value_or(opt.default_deadline_ms);
     } catch (const RequestError& e) {
-      reply_error(route, header, e.code(), e.what());
+      reply_error(job.route, job.header, e.code(), e.what());
       return;
     }
-    job.route = std::move(route);
-    job.header = header;
-    job.received = received;
-    job.received_unix_s = received_unix_s;
-    job.decode_ms = ms_since(received);
+    job.decode_ms = ms_since(job.received);
     enqueue(std::move(job));
+  }
+
+  // ping / get_status / get_metadata / kill, answered on the I/O thread (also while the model
+  // runs); false for the endpoints the worker runs. Throws RequestError(kForbidden) for kill.
+  bool answer_here(const Job& job, const Envelope& env, zmq::message_t& payload) {
+    ServerTiming timing;
+    timing.received_unix_s = job.received_unix_s;
+    timing.decode_ms = ms_since(job.received);
+    json result;
+    switch (env.endpoint) {
+      case Endpoint::kPing: result = {{"status", "ok"}}; break;
+      case Endpoint::kGetStatus: result = status_json(); break;
+      case Endpoint::kGetMetadata: result = metadata; break;
+      case Endpoint::kKill:
+        if (!opt.allow_kill || !authenticated(payload))
+          throw RequestError(ErrorCode::kForbidden,
+                             opt.allow_kill ? "kill needs a CURVE client on the server's allow-list"
+                                            : "kill is disabled on this server (fluxvla serve --allow-kill)");
+        log_info("serve: kill from an authenticated client; stopping");
+        stopping.store(true);
+        result = {{"status", "ok"}};
+        break;
+      case Endpoint::kPredictAction:
+      case Endpoint::kReset: return false;
+    }
+    send(job.route, encode_result(job.header, std::move(result), &timing));
+    return true;
   }
 
   void enqueue(Job job) {
