@@ -209,12 +209,17 @@ void add_dataset_command(CLI::App* app) {
   auto* stats = dataset->add_subcommand(
       "stats",
       "Print the stored statistics; with --recompute, recompute every numeric feature's statistics\n"
-      "from the data (exact, per episode then pooled) and print the largest difference per statistic.");
+      "from the data (exact, per episode then pooled) and print the largest difference per statistic.\n"
+      "Timestamps are not checked (statistics do not depend on them).");
   stats->add_option("root", tool_args->root, "Dataset root")->required()->check(CLI::ExistingDirectory);
   stats->add_flag("--recompute", tool_args->recompute, "Recompute from the data and compare");
   stats->add_flag("--json", tool_args->json, "Machine-readable output");
   stats->callback([tool_args] {
-    auto ds = LeRobotDataset::open(tool_args->root);
+    // Statistics do not depend on timestamps: a dataset whose timestamps are off (wall-clock
+    // recordings) still gets them.
+    LeRobotDatasetOptions options;
+    options.check_timestamps = false;
+    auto ds = LeRobotDataset::open(tool_args->root, options);
     ordered_json out = ordered_json::object();
     const DatasetStats recomputed = tool_args->recompute ? recompute_stats(*ds) : DatasetStats{};
     for (const auto& [key, f] : ds->stats()) {

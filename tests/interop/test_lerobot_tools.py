@@ -104,3 +104,31 @@ def test_convert_refuses_packed_v30_to_v21(tmp_path, run_fluxvla):
     frames_case.build_v30(src)  # one shared data file and one concatenated video
     proc = run_fluxvla("dataset", "convert", src, tmp_path / "out", "--to", "v2.1", check=False)
     assert proc.returncode == 1 and "not implemented" in proc.stderr and "episode 1" in proc.stderr
+
+
+def test_wall_clock_timestamps_block_frames_but_not_statistics(tmp_path, run_fluxvla):
+    # A v2.1 dataset recorded with wall-clock timestamps (jittered around k/fps by up to 8 ms, as a
+    # real recorder stamps frames): reading frames refuses it with LeRobot's default tolerance and
+    # says how to read it; statistics (which do not depend on timestamps) are computed anyway,
+    # and a larger --tolerance-s reads the frames.
+    pa = pytest.importorskip("pyarrow")
+    frames_case.build_v21(tmp_path)
+    rng = np.random.default_rng(0)
+    for e, n in enumerate(frames_case.LENGTHS):
+        path = tmp_path / f"data/chunk-000/episode_{e:06d}.parquet"
+        table = pq.read_table(path)
+        ts = (np.arange(n) / frames_case.FPS + rng.uniform(-0.008, 0.008, n)).clip(0).astype(np.float32)
+        pq.write_table(table.set_column(table.schema.get_field_index("timestamp"), "timestamp", pa.array(ts)), path)
+    proc = run_fluxvla("dataset", "frames", tmp_path, "--episode", 1, "--frames", "0", check=False)
+    assert proc.returncode == 1 and "--tolerance-s" in proc.stderr and "data.dataset.tolerance_s" in proc.stderr
+    out = json.loads(run_fluxvla("dataset", "stats", tmp_path, "--recompute", "--json").stdout)
+    state = np.concatenate([pq.read_table(tmp_path / f"data/chunk-000/episode_{e:06d}.parquet")
+                            .column("observation.state").to_numpy(zero_copy_only=False).tolist()
+                            for e in range(len(frames_case.LENGTHS))]).astype(np.float64)
+    # The printed difference is |stored - recomputed| per statistic: recomputed from every frame.
+    stored = np.array(out["observation.state"]["mean"])
+    np.testing.assert_allclose(out["observation.state"]["max_abs_diff_vs_recomputed"]["mean"],
+                               np.abs(stored - state.mean(0)).max(), rtol=1e-9)
+    run_fluxvla("dataset", "frames", tmp_path, "--episode", 1, "--frames", "0,5", "--tolerance-s", "0.02",
+                "--save-dir", tmp_path / "frames")
+    assert (tmp_path / "frames").is_dir()

@@ -167,7 +167,9 @@ const LeRobotDataset::EpisodeTable& LeRobotDataset::table(const Episode& episode
         if (std::abs(gap - dt) > options_.tolerance_s + 1e-6 * std::abs(table->timestamps[r])) {
           throw FormatError(
               fmt::format("timestamps of frames {} and {} differ by {:.6f} s, expected 1/fps = {:.6f} s "
-                          "(tolerance {} s)",
+                          "(tolerance {} s; a dataset recorded with wall-clock timestamps reads with a "
+                          "larger tolerance: --tolerance-s on the dataset commands, data.dataset.tolerance_s "
+                          "in a config)",
                           r - 1, r, gap, dt, options_.tolerance_s));
         }
       }
