@@ -445,11 +445,15 @@ def main():
     if need_ours and not (args.artifact / "manifest.json").exists():
         sys.exit(f"--artifact {args.artifact}: no manifest.json (train configs/mlp/mlp_camera_lift_cube.yaml)")
 
+    # Relative to the repository root (the servers run there): no path of this machine in the results.
+    artifact = args.artifact.resolve()
+    artifact_arg = artifact.relative_to(ROOT) if artifact.is_relative_to(ROOT) else artifact
+
     def start(name):
         port = free_port()
         endpoint = f"tcp://127.0.0.1:{port}"
         if name == "ours":
-            cmd = [args.fluxvla, "serve", args.artifact, "--bind", endpoint, *args.serve_arg]
+            cmd = [args.fluxvla, "serve", artifact_arg, "--bind", endpoint, *args.serve_arg]
         else:
             cmd = [sys.executable, REFERENCE_SERVER, "--bind", endpoint, "--horizon", layout[2],
                    "--action-dim", layout[3], "--cameras", ",".join(layout[0]), "--state-dim", layout[1]]
@@ -464,7 +468,7 @@ def main():
                           "timed": "send -> reply received -> msgpack + np.load of action_data; "
                                    "overhead = that - the reply's infer_time",
                           "client": "pyzmq REQ, one socket per client; concurrent clients are processes",
-                          "artifact": str(args.artifact), "serve_args": args.serve_arg},
+                          "artifact": str(artifact_arg), "serve_args": args.serve_arg},
                "goals": {"overhead_p50_ms_max": GOAL_P50_MS, "overhead_p99_ms_max": GOAL_P99_MS,
                          "python_over_ours_min": GOAL_RATIO},
                "single_client": {}, "concurrency": {"server": args.concurrency_server, "clients": {}}}
