@@ -5,9 +5,7 @@
 // keygen and status need no libtorch; serving and predicting an artifact do.
 #include <csignal>
 #include <cstdio>
-#include <fstream>
 #include <memory>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -83,14 +81,6 @@ void add_status_command(CLI::App* serve) {
 }
 
 #ifdef FLUXVLA_WITH_TORCH
-std::string read_bytes(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError(fmt::format("{}: cannot read", path.string()));
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 // The artifact's policy for serving / predicting: loaded once; each session gets its own
 // ClosedLoopPolicy (observation history) over the shared model.
 struct ArtifactPolicy {
@@ -106,11 +96,11 @@ struct ArtifactPolicy {
     predict.denoising_steps = denoising_steps;
     fps = fps_option;
     if (fps <= 0) {
-      const std::optional<double> trained = make(10.0)->training_fps();
+      const std::optional<data::lerobot::DatasetInfo> trained = eval::training_dataset_info(policy);
       if (!trained)
         throw ConfigError(fmt::format(
             "{}: the training dataset is no longer readable to learn its fps: give --fps", artifact));
-      fps = *trained;
+      fps = trained->fps;
     }
   }
   std::unique_ptr<eval::ClosedLoopPolicy> make(double rate) const {
@@ -243,8 +233,8 @@ void add_serve_command(CLI::App* app) {
 void predict_wire_observation(const WireObservationPrediction& p) {
   const ArtifactPolicy artifact(p.artifact, p.fps, p.denoising_steps, /*threads=*/1);
   const std::unique_ptr<eval::ClosedLoopPolicy> policy = artifact.make(artifact.fps);
-  const Sample obs =
-      serve::sample_from_wire(serve::decode_message(read_bytes(p.observation), p.observation), p.observation);
+  const Sample obs = serve::sample_from_wire(
+      serve::decode_message(io::read_whole_file(p.observation), p.observation), p.observation);
   runtime::PolicyRequest request;
   request.noise_seed = p.seed;
   const runtime::PolicyOutput out = policy->predict(obs, request);

@@ -14,6 +14,10 @@ double monotonic_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+double unix_seconds() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
 double percentile_sorted(const std::vector<double>& sorted, double q) {
   FLUXVLA_THROW_UNLESS(!sorted.empty(), InvalidArgument, "percentile of no samples");
   FLUXVLA_THROW_UNLESS(q >= 0.0 && q <= 1.0, InvalidArgument, "percentile q={} outside [0, 1]", q);

@@ -14,6 +14,8 @@ namespace fluxvla {
 
 // Seconds on the monotonic clock since an arbitrary epoch.
 double monotonic_seconds();
+// Seconds since the Unix epoch on the wall clock (timestamps other processes and hosts read).
+double unix_seconds();
 
 class Stopwatch {
  public:

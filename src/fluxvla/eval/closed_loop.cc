@@ -68,14 +68,8 @@ ClosedLoopPolicy::ClosedLoopPolicy(const Registry& registry, train::Policy polic
 
 void ClosedLoopPolicy::reset() { adapter_->reset(); }
 
-std::optional<double> ClosedLoopPolicy::training_fps() const {
-  const std::optional<data::lerobot::DatasetInfo> info = training_dataset_info();
-  if (info) return static_cast<double>(info->fps);
-  return std::nullopt;
-}
-
-std::optional<data::lerobot::DatasetInfo> ClosedLoopPolicy::training_dataset_info() const {
-  const ConfigValue* data = policy_.config.find("data");
+std::optional<data::lerobot::DatasetInfo> training_dataset_info(const train::Policy& policy) {
+  const ConfigValue* data = policy.config.find("data");
   const ConfigValue* ds = data ? data->find("dataset") : nullptr;
   const ConfigValue* root = ds ? ds->find("root") : nullptr;
   if (root == nullptr || !root->is_string()) return std::nullopt;
@@ -87,7 +81,7 @@ std::optional<data::lerobot::DatasetInfo> ClosedLoopPolicy::training_dataset_inf
 }
 
 std::pair<int, int> ClosedLoopPolicy::camera_size() const {
-  if (const std::optional<data::lerobot::DatasetInfo> info = training_dataset_info();
+  if (const std::optional<data::lerobot::DatasetInfo> info = training_dataset_info(policy_);
       info && !policy_.env.cameras.empty()) {
     try {
       const data::lerobot::FeatureSpec& f = info->feature(policy_.env.cameras.front());

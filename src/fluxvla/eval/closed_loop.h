@@ -75,18 +75,19 @@ class ClosedLoopPolicy final : public ActionSource {
   // [width, height] cameras should render at: the training dataset's frames (when its
   // meta/info.json is still readable), else the model's input size, else 224 x 224.
   std::pair<int, int> camera_size() const;
-  // The training dataset's fps (nullopt when its meta/info.json is no longer readable).
-  std::optional<double> training_fps() const;
   int64_t stats_dim(const std::string& key) const override;
 
  private:
   train::Policy policy_;
   std::unique_ptr<data::OnlineAdapter> adapter_;
   std::shared_ptr<const data::Collator> collator_;
-  std::optional<data::lerobot::DatasetInfo> training_dataset_info() const;
   models::PredictOptions predict_;
   runtime::PolicyInfo info_;
 };
+
+// The metadata of the dataset `policy` was trained on (its config's data.dataset.root), nullopt
+// when that meta/info.json is no longer readable (moved or deleted since training).
+std::optional<data::lerobot::DatasetInfo> training_dataset_info(const train::Policy& policy);
 
 struct RolloutOptions {
   int64_t execute_steps = 0;          // K in [1, H]; 0: the whole chunk (H)

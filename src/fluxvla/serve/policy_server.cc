@@ -34,10 +34,6 @@ double ms_since(Clock::time_point t) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
 }
 
-double unix_now_s() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
-
 // zmq::poll that treats a signal (EINTR: Ctrl-C while serving) as a timeout, so the loop sees
 // the stop flag instead of an exception.
 void poll(zmq::pollitem_t* items, size_t n) {
@@ -260,7 +256,7 @@ struct PolicyServer::Impl {
   void handle(std::vector<zmq::message_t>& frames) {
     Job job;
     job.received = Clock::now();
-    job.received_unix_s = unix_now_s();
+    job.received_unix_s = unix_seconds();
     zmq::message_t& payload = frames.back();
     for (size_t i = 0; i + 1 < frames.size(); ++i) job.route.push_back(frames[i].to_string());
     {

@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include "fluxvla/core/timing.h"
 #include "fluxvla/io/npy.h"
 #include "fluxvla/serve/wire_codec.h"
 
@@ -72,10 +73,6 @@ uint64_t unsigned_integer(const json& value, const std::string& where) {
 const std::string& string_field(const json& value, const std::string& where) {
   if (!value.is_string()) bad_request(fmt::format("{}: expected a string, got {}", where, value.type_name()));
   return value.get_ref<const std::string&>();
-}
-
-double now_unix_s() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
 json binary_of(const std::string& bytes) {
@@ -307,7 +304,7 @@ std::string encode_request(Endpoint endpoint, uint64_t id, const std::string& se
   json request = {{"version", kLatestProtocolVersion},
                   {"id", id},
                   {"endpoint", to_string(endpoint)},
-                  {"sent_unix_s", now_unix_s()}};
+                  {"sent_unix_s", unix_seconds()}};
   if (!session.empty()) request["session"] = session;
   if (deadline_ms) request["deadline_ms"] = *deadline_ms;
   if (!data.is_null()) request["data"] = std::move(data);

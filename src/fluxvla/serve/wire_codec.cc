@@ -234,7 +234,6 @@ Sample sample_from_wire(const json& map, const std::string& where, ThreadPool* p
   Sample s;
   size_t next_array = 0;
   for (const auto& [key, value] : map.items()) {
-    const std::string at = fmt::format("{}['{}']", where, key);
     if (value.is_object()) {
       s.set(key, std::move(decoded[next_array++]));
     } else if (value.is_string()) {
@@ -246,7 +245,7 @@ Sample sample_from_wire(const json& map, const std::string& where, ThreadPool* p
     } else if (value.is_number_float()) {
       s.set(key, value.get<double>());
     } else {
-      throw FormatError(fmt::format("{}: unsupported value of type {}", at, value.type_name()));
+      throw FormatError(fmt::format("{}['{}']: unsupported value of type {}", where, key, value.type_name()));
     }
   }
   return s;

@@ -1,7 +1,6 @@
 #include "fluxvla/train/metrics_log.h"
 
 #include <array>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -11,14 +10,11 @@
 #include <nlohmann/json.hpp>
 
 #include "fluxvla/core/error.h"
+#include "fluxvla/core/timing.h"
 
 namespace fluxvla::train {
 
 namespace {
-
-double now_seconds() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
 
 void put_varint(std::string* out, uint64_t v) {
   while (v >= 0x80) {
@@ -100,7 +96,7 @@ MetricsLog::MetricsLog(const std::filesystem::path& dir, bool tensorboard)
     throw IoError(
         fmt::format("{}: cannot open for appending: {}", jsonl_path_.string(), std::strerror(errno)));
   if (tensorboard) {
-    const double t = now_seconds();
+    const double t = unix_seconds();
     events_path_ = dir / fmt::format("events.out.tfevents.{}.fluxvla", static_cast<int64_t>(t));
     events_ = std::fopen(events_path_.c_str(), "ab");
     if (events_ == nullptr)
@@ -127,7 +123,7 @@ void MetricsLog::write_record(const std::string& bytes) {
 }
 
 void MetricsLog::log(int64_t step, const std::vector<std::pair<std::string, double>>& scalars) {
-  const double t = now_seconds();
+  const double t = unix_seconds();
   nlohmann::ordered_json line = {{"step", step}, {"wall_time", t}};
   for (const auto& [name, value] : scalars) {
     if (std::isfinite(value)) {
