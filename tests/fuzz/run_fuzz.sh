@@ -36,7 +36,7 @@ case "$target" in
     sources=("$root"/src/fluxvla/serve/{protocol,wire_codec}.cc
              "$root"/src/fluxvla/io/{npy,jpeg,mapped_file,atomic_file_writer}.cc
              "$root"/src/fluxvla/runtime/policy.cc
-             "$root"/src/fluxvla/core/{array,check,dtype,text,sample,logging,thread_pool}.cc)
+             "$root"/src/fluxvla/core/{array,check,dtype,text,sample,logging,thread_pool,timing}.cc)
     libs=(-lturbojpeg -lspdlog -lfmt)
     max_len=65536 ;;
   *) echo "run_fuzz.sh: unknown target '$target' (parquet_reader | serve_request)"; exit 2 ;;
